@@ -1,0 +1,42 @@
+"""jaxdamper: a differentiable simulator for the design of impact dampers, on JAX.
+
+Importing jaxdamper enables float64 in JAX (`jax_enable_x64`): every accuracy claim of the
+package needs it, and it never computes silently in float32.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from . import analytic as analytic  # noqa: E402
+from . import io as io  # noqa: E402
+from ._contact import (  # noqa: E402
+    AbstractContactLaw as AbstractContactLaw,
+    Clamped as Clamped,
+    HuntCrossley as HuntCrossley,
+    KelvinVoigt as KelvinVoigt,
+    Restitution as Restitution,
+)
+from ._routes.base import AbstractRoute as AbstractRoute  # noqa: E402
+from ._routes.exact import Exact as Exact  # noqa: E402
+from ._routes.hybrid import Hybrid as Hybrid  # noqa: E402
+from ._routes.smooth import Smooth as Smooth  # noqa: E402
+from ._scene import (  # noqa: E402
+    SDOF as SDOF,
+    AbstractForcing as AbstractForcing,
+    Harmonic as Harmonic,
+    ImpactDamper as ImpactDamper,
+    InitialState as InitialState,
+    NoForcing as NoForcing,
+    Scene as Scene,
+    TimeFunction as TimeFunction,
+)
+from ._simulate import simulate as simulate  # noqa: E402
+from ._trajectory import (  # noqa: E402
+    EnergyAccount as EnergyAccount,
+    Impacts as Impacts,
+    Trajectory as Trajectory,
+)
+from ._metrics import decay_rate as decay_rate, normalised_energy as normalised_energy, rms as rms  # noqa: E402
+
+__version__ = "0.1.0"

@@ -1,0 +1,32 @@
+"""Scalar metrics of a trajectory (plain functions, differentiable)."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ._trajectory import Trajectory
+
+
+def rms(traj: Trajectory):
+    r"""RMS of $x_1$ over [0, t1], $\sqrt{\int_0^{t_1} x_1^2 dt / t_1}$ (exact integral)."""
+    return traj.rms_x1
+
+
+def normalised_energy(traj: Trajectory):
+    r"""$\sqrt{E(t)/E_0}$ at the save times, $E = M(\dot x_1^2 + \omega^2 x_1^2)/2$ (Fig. 3)."""
+    e = traj.energy.structural
+    return jnp.sqrt(e / e[0])
+
+
+def energy_integral(traj: Trajectory):
+    r"""$\int_0^{t_1} E(t)/E_0\,dt$ with $E$ the structural energy."""
+    return traj.int_energy / traj.energy.structural[0]
+
+
+def decay_rate(traj: Trajectory):
+    r"""Mean exponential decay rate of $\sqrt{E/E_0}$ in 1/s: the least-squares slope of
+    $-\log\sqrt{E/E_0}$ against $t$ over the saved times."""
+    t = traj.ts
+    ln = jnp.log(normalised_energy(traj))
+    tm, lm = jnp.mean(t), jnp.mean(ln)
+    return -jnp.sum((t - tm) * (ln - lm)) / jnp.sum((t - tm) ** 2)

@@ -1,0 +1,191 @@
+r"""A scene reduced to what it needs: regimes, their vector fields, switching functions, resets.
+
+Regimes are numbered 0 (free flight, $|y| \le d/2$), 1 (contact with the right wall,
+$y > d/2$) and 2 (contact with the left wall, $y < -d/2$). The wall sign is $s = +1$ for the
+right wall and $-1$ for the left; the penetration is $\delta_s = s\,y - d/2$.
+
+For the piecewise-linear scenes (Kelvin-Voigt, clamped or not, or the restitution rule; free or
+harmonic forcing) each regime is a homogeneous linear ODE $\dot z = A_r z$ in the state
+$z = (x_1, v_1, x_2, v_2, d/2, u, w)$, where the constant $d/2$ carries the wall offset and
+$(u, w) = (F/M)(\cos, \sin)(\Omega t + \phi)$ carry harmonic forcing (left out when unforced).
+Every switching function is a minimum of linear forms in $z$.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution
+from ._scene import Harmonic, NoForcing, Scene
+
+FREE, RIGHT, LEFT = 0, 1, 2
+WALL_SIGN = (0.0, 1.0, -1.0)
+
+# state indices
+X1, V1, X2, V2, H, U, W = range(7)
+
+
+class LinearModel(eqx.Module):
+    """The exact route's view of a piecewise-linear scene (see the module docstring).
+
+    - `A`: (3, n, n) regime matrices.
+    - `pieces`: (3, 2, 2, n) for each regime and guard, two linear forms whose minimum times
+      `sign` is the guard function $\\ell$; the regime holds while $\\ell > 0$.
+    - `sign`: (3, 2) +1 or -1; `valid`: (3, 2) which guards exist.
+    - `target`: (3, 2) regime entered when the guard fires.
+    - `reset`: (3, 2, n, n) map applied to the state when the guard fires (identity except for
+      the restitution rule).
+    - `z0`: (n,) initial state; `energy_weights` quadratic forms for the energy account.
+    """
+
+    A: jnp.ndarray
+    pieces: jnp.ndarray
+    sign: jnp.ndarray
+    valid: jnp.ndarray
+    target: jnp.ndarray
+    reset: jnp.ndarray
+    z0: jnp.ndarray
+    k1_over_m: jnp.ndarray
+    c1_over_m: jnp.ndarray
+    M: jnp.ndarray
+    m: jnp.ndarray
+    omega: jnp.ndarray
+    c: jnp.ndarray
+    forced: bool = eqx.field(static=True)
+    restitution: bool = eqx.field(static=True)
+
+    @property
+    def n(self):
+        return self.z0.shape[0]
+
+
+def _unit(n, i):
+    return jnp.zeros(n).at[i].set(1.0)
+
+
+def linear_model(scene: Scene) -> LinearModel:
+    """Assemble the regime matrices and switching functions of a piecewise-linear scene."""
+    law = scene.damper.contact
+    restitution = isinstance(law, Restitution)
+    clamped = isinstance(law, Clamped)
+    kv = law.law if clamped else law
+    if not (restitution or isinstance(kv, KelvinVoigt)):
+        raise NotImplementedError(
+            f"The exact route needs a piecewise-linear contact law (KelvinVoigt, "
+            f"Clamped(KelvinVoigt), Restitution), but the scene has {type(law).__name__}"
+            f"{'(' + type(kv).__name__ + ')' if clamped else ''}; use route=Hybrid(...)."
+        )
+    forcing = scene.forcing
+    if not isinstance(forcing, (NoForcing, Harmonic)):
+        raise NotImplementedError(
+            f"The exact route handles NoForcing and Harmonic forcing, but the scene has "
+            f"{type(forcing).__name__}; use route=Hybrid(...) or Smooth(...)."
+        )
+    forced = isinstance(forcing, Harmonic)
+    n = 7 if forced else 5
+    st, dm = scene.structure, scene.damper
+    w, z = st.omega, st.zeta
+    mu = dm.mu
+    if restitution:
+        w1sq = jnp.zeros(())
+        c1m = jnp.zeros(())
+    else:
+        w1sq = kv.omega1**2
+        c1m = 2.0 * kv.zeta1 * kv.omega1
+
+    free = jnp.zeros((n, n))
+    free = free.at[X1, V1].set(1.0).at[V1, X1].set(-(w**2)).at[V1, V1].set(-2.0 * z * w)
+    free = free.at[X2, V2].set(1.0)
+    if forced:
+        free = free.at[V1, U].set(1.0)
+        free = free.at[U, W].set(-forcing.Omega).at[W, U].set(forcing.Omega)
+
+    def contact(s):
+        # relative acceleration term per unit impact mass: f = w1^2 (s y - h) s + c1/m (v2 - v1)
+        # force on the impact mass is -m f, on the main mass +m f.
+        f = jnp.zeros(n)
+        f = f.at[X2].set(w1sq).at[X1].set(-w1sq).at[H].set(-s * w1sq)
+        f = f.at[V2].set(c1m).at[V1].set(-c1m)
+        return free.at[V1].add(mu * f).at[V2].add(-f)
+
+    A = jnp.stack([free, contact(1.0), contact(-1.0)])
+
+    def wall_pieces(s):
+        delta = jnp.zeros(n).at[X2].set(s).at[X1].set(-s).at[H].set(-1.0)
+        if clamped:
+            rate = jnp.zeros(n).at[V2].set(s).at[V1].set(-s)
+            g = delta + (c1m / w1sq) * rate  # (k1 delta + c1 delta') / k1
+            return jnp.stack([delta, g])
+        return jnp.stack([delta, delta])
+
+    pr, pl = wall_pieces(1.0), wall_pieces(-1.0)
+    dummy = jnp.stack([_unit(n, X1), _unit(n, X1)])
+    pieces = jnp.stack(
+        [jnp.stack([pr, pl]), jnp.stack([pr, dummy]), jnp.stack([pl, dummy])]
+    )
+    sign = jnp.array([[-1.0, -1.0], [1.0, 1.0], [1.0, 1.0]])
+    valid = jnp.array([[True, True], [True, False], [True, False]])
+    eye = jnp.eye(n)
+    if restitution:
+        target = jnp.array([[FREE, FREE], [FREE, FREE], [FREE, FREE]])
+        alpha = law.alpha
+        R = eye
+        R = R.at[V1, V1].set((1 - mu * alpha) / (1 + mu)).at[V1, V2].set(mu * (1 + alpha) / (1 + mu))
+        R = R.at[V2, V1].set((1 + alpha) / (1 + mu)).at[V2, V2].set((mu - alpha) / (1 + mu))
+        reset = jnp.broadcast_to(R, (3, 2, n, n))
+    else:
+        target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
+        reset = jnp.broadcast_to(eye, (3, 2, n, n))
+
+    z0 = jnp.zeros(n).at[jnp.arange(4)].set(scene.initial.as_array()).at[H].set(0.5 * dm.d)
+    if forced:
+        amp = forcing.F / st.M
+        z0 = z0.at[U].set(amp * jnp.cos(forcing.phase)).at[W].set(amp * jnp.sin(forcing.phase))
+    return LinearModel(
+        A=A,
+        pieces=pieces,
+        sign=sign,
+        valid=valid,
+        target=target,
+        reset=reset,
+        z0=z0,
+        k1_over_m=w1sq,
+        c1_over_m=c1m,
+        M=st.M,
+        m=scene.m,
+        omega=w,
+        c=st.c,
+        forced=forced,
+        restitution=restitution,
+    )
+
+
+def mechanical_energy(model: LinearModel, z, regime):
+    """Structural energy, impact-mass kinetic energy and contact potential energy at `z`."""
+    M, m = model.M, model.m
+    e_struct = 0.5 * M * (z[..., V1] ** 2 + model.omega**2 * z[..., X1] ** 2)
+    ke2 = 0.5 * m * z[..., V2] ** 2
+    s = jnp.asarray(WALL_SIGN)[regime]
+    delta = s * (z[..., X2] - z[..., X1]) - z[..., H]
+    pe = jnp.where(regime == FREE, 0.0, 0.5 * m * model.k1_over_m * delta**2)
+    return e_struct, ke2, pe
+
+
+def initial_regime(model: LinearModel, z0):
+    """The regime the initial state lies in, resolving a start on a wall by the motion.
+
+    A start exactly on a switching surface is assigned by the sign of the first non-zero
+    derivative of the switching function under free flight.
+    """
+    Af = model.A[FREE]
+    dz, ddz = Af @ z0, Af @ (Af @ z0)
+    regime = jnp.asarray(FREE)
+    for wall, guard in ((RIGHT, 0), (LEFT, 1)):
+        p = model.pieces[FREE, guard]
+        vals = p @ z0
+        k = jnp.argmin(vals)
+        phi, dphi, ddphi = vals[k], (p @ dz)[k], (p @ ddz)[k]
+        inside = (phi > 0) | ((phi == 0) & ((dphi > 0) | ((dphi == 0) & (ddphi > 0))))
+        regime = jnp.where(inside, wall, regime)
+    return regime

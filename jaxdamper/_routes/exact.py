@@ -1,0 +1,440 @@
+r"""The exact route: matrix exponentials between root-found switching times.
+
+Each regime of a piecewise-linear scene is $\dot z = A_r z$ (see `jaxdamper._model`), so the
+state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route runs in two passes:
+
+1. **Search** (not differentiated). From the current state, a look-ahead block of `block`
+   grid states $e^{A_r k\Delta_r} z$ is formed at once (one batched matvec with precomputed
+   propagators; $\Delta_r$ is `1/n_grid` of the regime's shortest period). Each interval is
+   tested for a sign change of every guard $\ell$ and, with the exact derivatives at both ends,
+   for an interior minimum (a grazing candidate); a candidate is resolved by locating the
+   extremum exactly (Newton on $\dot\ell$) and testing its sign, so a contact whose entry and
+   exit fall inside one interval is not missed. Brackets are refined by safeguarded Newton.
+2. **Replay** (differentiable, a fixed-length `lax.scan` over `max_events`). Each segment is
+   propagated by one matrix exponential from the previous switch, and the switching time is
+   corrected by one Newton step $t_e \leftarrow \tilde t_e - \ell/\dot\ell$. At a converged root
+   this step leaves the value unchanged and gives exactly the implicit-function-theorem
+   derivative $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$, chained through the resets.
+
+Integrals of quadratic forms (the RMS of $x_1$, dissipated energies, external work) are exact:
+$\int_0^s z z^\top dt$ comes from one exponential of the block matrix
+$\begin{bmatrix}A & zz^\top\\0 & -A^\top\end{bmatrix}s$ (Van Loan 1978).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax.scipy.linalg import expm
+
+from .._contact import is_kelvin_voigt_family
+from .._model import (
+    FREE,
+    LEFT,
+    RIGHT,
+    V1,
+    V2,
+    X1,
+    U,
+    LinearModel,
+    initial_regime,
+    linear_model,
+    mechanical_energy,
+)
+from .._scene import Harmonic, NoForcing
+from .._trajectory import EnergyAccount, Impacts, Trajectory
+from .base import AbstractRoute
+
+_TWO_PI = 2.0 * jnp.pi
+
+
+def van_loan(A, z, s):
+    """State $e^{As}z$ and Gramian $\\int_0^s e^{At}zz^\\top e^{A^\\top t}dt$ from one expm."""
+    n = A.shape[0]
+    scale = jax.lax.stop_gradient(jnp.max(jnp.abs(z)))
+    scale = jnp.where(scale > 0, scale, 1.0)
+    zh = z / scale
+    top = jnp.concatenate([A, jnp.outer(zh, zh)], axis=1)
+    bot = jnp.concatenate([jnp.zeros((n, n)), -A.T], axis=1)
+    F = expm(jnp.concatenate([top, bot], axis=0) * s)
+    Phi = F[:n, :n]
+    G = (scale**2) * F[:n, n:] @ Phi.T
+    return Phi @ z, G
+
+
+def _grid_steps(model: LinearModel, scene, n_grid):
+    """Grid step per regime: 1/n_grid of the shortest period present in that regime."""
+    w = model.omega
+    fast_free = w
+    if model.forced:
+        fast_free = jnp.maximum(fast_free, scene.forcing.Omega)
+    w1 = jnp.sqrt(model.k1_over_m)
+    mu = scene.damper.mu
+    wn = jnp.sqrt(w**2 + w1**2 * (1.0 + mu))
+    beta = jnp.where(w1 > 0, 0.5 * model.c1_over_m * jnp.sqrt(1.0 + mu) / jnp.where(w1 > 0, w1, 1.0), 0.0)
+    fast_contact = jnp.maximum(fast_free, wn * (beta + jnp.sqrt(beta**2 + 1.0)))
+    dts = _TWO_PI / n_grid / jnp.stack([fast_free, fast_contact, fast_contact])
+    return dts
+
+
+def _guard_values(model, r, Z):
+    """Guard values, rates and second rates at states Z (k, n) in regime r: each (k, 2)."""
+    P = model.pieces[r]  # (2 guards, 2 pieces, n)
+    A = model.A[r]
+    dZ = Z @ A.T
+    ddZ = dZ @ A.T
+    vals = jnp.einsum("gpn,kn->kgp", P, Z)
+    idx = jnp.argmin(vals, axis=-1)  # active piece
+    take = lambda x: jnp.take_along_axis(x, idx[..., None], axis=-1)[..., 0]  # noqa: E731
+    sgn = model.sign[r]
+    ell = sgn * take(vals)
+    dell = sgn * take(jnp.einsum("gpn,kn->kgp", P, dZ))
+    ddell = sgn * take(jnp.einsum("gpn,kn->kgp", P, ddZ))
+    return ell, dell, ddell, idx
+
+
+def _hermite_min(a, b, da, db, h):
+    """Minimum over [0, h] of the cubic Hermite interpolant of (a, da) and (b, db)."""
+    # p(s) = a + da s + c2 s^2 + c3 s^3
+    c2 = (3 * (b - a) / h - 2 * da - db) / h
+    c3 = (da + db - 2 * (b - a) / h) / h**2
+    disc = c2**2 - 3 * c3 * da
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    safe = jnp.where(jnp.abs(c3) > 0, c3, 1.0)
+    r1 = jnp.where(jnp.abs(c3) > 0, (-c2 + sq) / (3 * safe), -da / jnp.where(c2 != 0, 2 * c2, 1.0))
+    r2 = jnp.where(jnp.abs(c3) > 0, (-c2 - sq) / (3 * safe), r1)
+    p = lambda s: a + da * s + c2 * s**2 + c3 * s**3  # noqa: E731
+    cand = jnp.stack([p(jnp.clip(r1, 0, h)), p(jnp.clip(r2, 0, h)), a, b])
+    return jnp.min(cand)
+
+
+def _newton_bracket(fun, lo, hi, flo, tol, maxiter=60):
+    """Safeguarded Newton for a root of `fun` (returns f, f') in [lo, hi], sign(f(lo)) = flo."""
+
+    def cond(c):
+        lo, hi, s, it, done = c
+        return (~done) & (it < maxiter)
+
+    def body(c):
+        lo, hi, s, it, _ = c
+        f, df = fun(s)
+        same = jnp.sign(f) == flo
+        lo = jnp.where(same, s, lo)
+        hi = jnp.where(same, hi, s)
+        step = f / jnp.where(df != 0, df, 1.0)
+        sn = s - step
+        bad = (df == 0) | ~jnp.isfinite(sn) | (sn <= lo) | (sn >= hi)
+        sn = jnp.where(bad, 0.5 * (lo + hi), sn)
+        sn = jnp.where(f == 0, s, sn)
+        done = (f == 0) | (jnp.abs(sn - s) <= tol) | ((hi - lo) <= tol)
+        return lo, hi, sn, it + 1, done
+
+    lo, hi, s, it, done = jax.lax.while_loop(
+        cond, body, (lo, hi, 0.5 * (lo + hi), jnp.asarray(0), jnp.asarray(False))
+    )
+    return s, done
+
+
+class Exact(AbstractRoute):
+    """Exact propagation of piecewise-linear scenes by matrix exponentials.
+
+    **Arguments:**
+    - `n_grid`: search grid points per shortest period of each regime (default 32). It bounds
+      nothing about accuracy (there is no step error); it sets how finely the search looks for
+      sign changes and interior extrema of the switching functions.
+    - `block`: look-ahead grid points evaluated at once (default 32).
+    - `max_events`: size of the event buffer, a static bound on the number of switches in
+      [0, t1] (each contact is two). Exceeding it raises an error that says so.
+    - `graze_margin`: interior minima whose Hermite estimate lies within
+      `graze_margin * dt^2 * |l''|` of zero are resolved exactly (default 1e-2, about 100x the
+      cubic interpolation error at n_grid = 32).
+    """
+
+    n_grid: int = eqx.field(static=True, default=32)
+    block: int = eqx.field(static=True, default=32)
+    max_events: int = eqx.field(static=True, default=256)
+    graze_margin: float = eqx.field(static=True, default=1e-2)
+
+    def __check_init__(self):
+        if self.n_grid < 8:
+            raise ValueError(f"Argument `n_grid` must be >= 8, but is {self.n_grid}.")
+        if self.block < 1:
+            raise ValueError(f"Argument `block` must be >= 1, but is {self.block}.")
+        if self.max_events < 1:
+            raise ValueError(f"Argument `max_events` must be >= 1, but is {self.max_events}.")
+
+    def supports(self, scene):
+        if not is_kelvin_voigt_family(scene.damper.contact):
+            return (
+                f"the exact route needs a piecewise-linear contact law (KelvinVoigt, "
+                f"Clamped(KelvinVoigt), Restitution), not {type(scene.damper.contact).__name__}"
+            )
+        if not isinstance(scene.forcing, (NoForcing, Harmonic)):
+            return f"the exact route handles no forcing or Harmonic, not {type(scene.forcing).__name__}"
+        return None
+
+    # ------------------------------------------------------------------ search
+    def _search(self, model: LinearModel, scene, t1):
+        n = model.n
+        K = self.block
+        E = self.max_events
+        dts = _grid_steps(model, scene, self.n_grid)
+        ks = jnp.arange(K + 1, dtype=jnp.float64)
+        P = jax.vmap(lambda A, dt: jax.vmap(lambda k: expm(A * k * dt))(ks))(model.A, dts)
+
+        def next_event(t, z, r):
+            dt = dts[r]
+            A = model.A[r]
+
+            def ell_at(g, s, z_a):
+                zs = expm(A * s) @ z_a
+                e, de, dde, idx = _guard_values(model, r, zs[None])
+                return e[0, g], de[0, g], dde[0, g], idx[0, g]
+
+            def refine(g, z_a, h, a, b, da, db, kind):
+                """Root in (0, h] of guard g from grid state z_a, or inf. kind: 0 cross,
+                1 interior min (graze), 2 immediate at 0, 3 start excursion."""
+                tol = 1e-13 * h
+                dfun = lambda s: ell_at(g, s, z_a)[1:3]  # noqa: E731
+                # extremum for kinds 1 and 3
+                s_ext, _ = _newton_bracket(dfun, 0.0, h, jnp.sign(da), tol)
+                l_ext = ell_at(g, s_ext, z_a)[0]
+                lo = jnp.where(kind == 3, s_ext, 0.0)
+                hi = jnp.where(kind == 1, s_ext, h)
+                has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
+                fun = lambda s: ell_at(g, s, z_a)[0:2]  # noqa: E731
+                root, _ = _newton_bracket(fun, lo, hi, 1.0, tol)
+                root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
+                root = jnp.where(kind == 2, 0.0, root)
+                has = has | (kind == 3)
+                piece = ell_at(g, root, z_a)[3]
+                return jnp.where(has, root, jnp.inf), piece
+
+            def cond(c):
+                return ~c[3]
+
+            def body(c):
+                tc, zc, first, done, t_ev, g_ev, p_ev = c
+                Z = P[r] @ zc  # (K+1, n)
+                tk = tc + ks * dt
+                ell, dell, ddell, _ = _guard_values(model, r, Z)
+                a, b = ell[:-1], ell[1:]
+                da, db = dell[:-1], dell[1:]
+                curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
+                hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(
+                    a, b, da, db, dt
+                )
+                cross = (a > 0) & (b <= 0)
+                graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < self.graze_margin * dt**2 * curv)
+                is0 = (jnp.arange(K) == 0)[:, None] & first
+                immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
+                excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
+                kind = jnp.where(
+                    immediate, 2, jnp.where(excursion, 3, jnp.where(cross, 0, 1))
+                )
+                flag = (cross | graze | immediate | excursion) & model.valid[r][None, :]
+                flag = flag & (tk[:-1, None] < t1)
+                anyk = jnp.any(flag, axis=1)
+                kstar = jnp.argmax(anyk)
+                found_any = jnp.any(anyk)
+                z_a = Z[kstar]
+                roots, pieces = jax.vmap(
+                    lambda g: refine(g, z_a, dt, a[kstar, g], b[kstar, g], da[kstar, g], db[kstar, g], kind[kstar, g])
+                )(jnp.arange(2))
+                roots = jnp.where(flag[kstar], roots, jnp.inf)
+                gbest = jnp.argmin(roots)
+                tbest = tk[kstar] + roots[gbest]
+                hit = found_any & jnp.isfinite(roots[gbest]) & (tbest <= t1)
+                # where to continue if nothing was hit
+                adv = jnp.where(found_any, kstar + 1, K)
+                t_next = jnp.where(found_any, tk[kstar + 1], tk[K])
+                z_next = Z[adv]
+                done_now = hit | (t_next >= t1)
+                t_ev = jnp.where(hit, tbest, jnp.inf)
+                return t_next, z_next, jnp.asarray(False), done_now, t_ev, gbest, pieces[gbest]
+
+            init = (t, z, jnp.asarray(True), jnp.asarray(False), jnp.inf, jnp.asarray(0), jnp.asarray(0))
+            out = jax.lax.while_loop(cond, body, init)
+            return out[4], out[5], out[6]
+
+        def ev_cond(c):
+            i, t, z, r, done, *_ = c
+            return (~done) & (i < E)
+
+        def ev_body(c):
+            i, t, z, r, done, T, Gd, Pc = c
+            t_ev, g, p = next_event(t, z, r)
+            hit = jnp.isfinite(t_ev)
+            zm = expm(model.A[r] * (t_ev - t)) @ z
+            zp = model.reset[r, g] @ zm
+            rn = model.target[r, g]
+            T = T.at[i].set(jnp.where(hit, t_ev, jnp.inf))
+            Gd = Gd.at[i].set(g)
+            Pc = Pc.at[i].set(p)
+            return (
+                i + hit.astype(i.dtype),
+                jnp.where(hit, t_ev, t),
+                jnp.where(hit, zp, z),
+                jnp.where(hit, rn, r),
+                ~hit,
+                T,
+                Gd,
+                Pc,
+            )
+
+        z0 = model.z0
+        r0 = initial_regime(model, z0)
+        init = (
+            jnp.asarray(0),
+            jnp.zeros(()),
+            z0,
+            r0,
+            jnp.asarray(False),
+            jnp.full((E,), jnp.inf),
+            jnp.zeros((E,), dtype=jnp.int32),
+            jnp.zeros((E,), dtype=jnp.int32),
+        )
+        i, t, z, r, done, T, Gd, Pc = jax.lax.while_loop(ev_cond, ev_body, init)
+        overflow = ~done
+        return r0, T, Gd, Pc, i, overflow
+
+    # ------------------------------------------------------------------ replay
+    def run(self, scene, ts):
+        reason = self.supports(scene)
+        if reason is not None:
+            raise NotImplementedError(reason + "; use route=Hybrid(...).")
+        model = linear_model(scene)
+        t1 = scene.t1
+        r0, T, Gd, Pc, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
+        t1 = eqx.error_if(
+            t1,
+            overflow,
+            f"Exact route: more than max_events={self.max_events} switching events in [0, t1]. "
+            "Pass Exact(max_events=...) larger, or shorten t1. (An inelastic restitution rule "
+            "with the impact mass resting on a wall chatters without end: use a "
+            "Kelvin-Voigt contact for that scene.)",
+        )
+        if model.restitution:
+            t1 = eqx.error_if(
+                t1,
+                r0 != FREE,
+                "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall "
+                "restitution rule cannot start from.",
+            )
+        E = self.max_events
+        valid = jnp.arange(E) < n_ev
+
+        def step(carry, inp):
+            t_prev, z_prev, r_prev = carry
+            t_s, g, p, ok = inp
+            A = model.A[r_prev]
+            tau = jnp.where(ok, t_s - t_prev, 0.0)
+            zm, G = van_loan(A, z_prev, tau)
+            a = model.pieces[r_prev, g, p]
+            dz = A @ zm
+            ell, dell = a @ zm, a @ dz
+            use = ok & (dell != 0)
+            dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
+            t_e = t_prev + tau + dt
+            zm = zm + dt * dz
+            G = G + dt * jnp.outer(zm, zm)
+            zp = model.reset[r_prev, g] @ zm
+            rn = model.target[r_prev, g]
+            new = (
+                jnp.where(ok, t_e, t_prev),
+                jnp.where(ok, zp, z_prev),
+                jnp.where(ok, rn, r_prev),
+            )
+            return new, (t_e, zm, zp, r_prev, rn, jnp.where(ok, G, 0.0))
+
+        z0 = model.z0
+        (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Gseg) = jax.lax.scan(
+            step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid)
+        )
+        _, G_last = van_loan(model.A[r_last], z_last, t1 - t_last)
+        # segment j runs from start j (t=0 or event j-1) to event j (or t1)
+        seg_G = jnp.concatenate([Gseg, jnp.zeros((1,) + Gseg.shape[1:])])
+        seg_G = seg_G.at[n_ev].set(G_last)
+        seg_regime = jnp.concatenate([r0[None], jnp.where(valid, rto, r_last)])
+        seg_t0 = jnp.concatenate([jnp.zeros((1,)), jnp.where(valid, te, jnp.inf)])
+        seg_z0 = jnp.concatenate([z0[None], zp])
+
+        quad = jax.vmap(lambda G, r: _quadratic_integrals(model, G, r))(seg_G, seg_regime)
+        # energy removed at each event (restitution resets, clamped releases)
+        Hm = sum(mechanical_energy(model, zm, rfrom))
+        Hp = sum(mechanical_energy(model, zp, rto))
+        jump = jnp.where(valid, Hm - Hp, 0.0)
+
+        # states and running integrals at the save times
+        seg_t0_sg = jax.lax.stop_gradient(seg_t0)
+        j = jnp.clip(jnp.searchsorted(seg_t0_sg, ts, side="right") - 1, 0, E)
+
+        def at(t, j):
+            z, G = van_loan(model.A[seg_regime[j]], seg_z0[j], t - seg_t0[j])
+            return z, _quadratic_integrals(model, G, seg_regime[j])
+
+        zs, part = jax.vmap(at)(ts, j)
+        csum = jax.tree_util.tree_map(lambda q: jnp.concatenate([jnp.zeros(1), jnp.cumsum(q)]), quad)
+        cum = jax.tree_util.tree_map(lambda c, p: c[j] + p, csum, part)
+        jumps_before = jnp.concatenate([jnp.zeros(1), jnp.cumsum(jump)])[j]
+        es, ke2, pe = mechanical_energy(model, zs, seg_regime[j])
+        energy = EnergyAccount(
+            structural=es,
+            impact_kinetic=ke2,
+            contact_potential=pe,
+            dissipated_structure=cum["d_struct"],
+            dissipated_contact=cum["d_contact"] + jumps_before,
+            external_work=cum["w_ext"],
+        )
+        total = jax.tree_util.tree_map(jnp.sum, quad)
+        impacts = _impacts(model, te, zm, zp, rfrom, rto, valid)
+        return Trajectory(
+            ts=ts,
+            x1=zs[:, X1],
+            v1=zs[:, V1],
+            x2=zs[:, 2],
+            v2=zs[:, V2],
+            impacts=impacts,
+            energy=energy,
+            int_x1_sq=total["x1sq"],
+            int_energy=total["energy"],
+            t1=t1,
+            n_events=n_ev,
+        )
+
+
+def _quadratic_integrals(model: LinearModel, G, regime):
+    """Integrals over a segment from its Gramian G = int z z^T dt."""
+    contact = regime != FREE
+    rel = G[V2, V2] - 2 * G[V1, V2] + G[V1, V1]
+    out = {
+        "x1sq": G[X1, X1],
+        "energy": 0.5 * model.M * (G[V1, V1] + model.omega**2 * G[X1, X1]),
+        "d_struct": model.c * G[V1, V1],
+        "d_contact": jnp.where(contact, model.m * model.c1_over_m * rel, 0.0),
+        "w_ext": model.M * G[V1, U] if model.forced else jnp.zeros(()),
+    }
+    return out
+
+
+def _impacts(model, te, zm, zp, rfrom, rto, valid):
+    vrel_m = zm[:, V2] - zm[:, V1]
+    vrel_p = zp[:, V2] - zp[:, V1]
+    wall_of = jnp.asarray([0, 1, -1])
+    if model.restitution:
+        ok = valid
+        wall = jnp.where(vrel_m > 0, 1, -1)
+        return Impacts(te, te, jnp.where(ok, wall, 0), vrel_m, vrel_p, ok)
+    entry = valid & (rfrom == FREE) & ((rto == RIGHT) | (rto == LEFT))
+    nxt_valid = jnp.concatenate([valid[1:], jnp.zeros(1, bool)])
+    t_end = jnp.where(nxt_valid, jnp.concatenate([te[1:], jnp.full(1, jnp.nan)]), jnp.nan)
+    v_after = jnp.where(nxt_valid, jnp.concatenate([vrel_m[1:], jnp.full(1, jnp.nan)]), jnp.nan)
+    return Impacts(
+        t_start=jnp.where(entry, te, jnp.nan),
+        t_end=jnp.where(entry, t_end, jnp.nan),
+        wall=jnp.where(entry, wall_of[rto], 0),
+        v_rel_before=jnp.where(entry, vrel_p, jnp.nan),
+        v_rel_after=jnp.where(entry, v_after, jnp.nan),
+        valid=entry,
+    )

@@ -1,0 +1,93 @@
+"""`simulate`: pick the cheapest route that is exact for the scene, check inputs, run it."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._routes.base import AbstractRoute
+from ._routes.exact import Exact
+from ._scene import Scene
+from ._validate import traced_range
+
+
+def default_route(scene: Scene) -> AbstractRoute:
+    """The exact route where the scene is piecewise linear, else the hybrid route."""
+    if Exact().supports(scene) is None:
+        return Exact()
+    from ._routes.hybrid import Hybrid
+
+    return Hybrid()
+
+
+def _checked(scene: Scene) -> Scene:
+    """Repeat the construction-time range checks for values that were traced under jit."""
+    st, dm = scene.structure, scene.damper
+    checks = [
+        (lambda s: s.structure.M, "M", dict(lo=0.0, lo_open=True)),
+        (lambda s: s.structure.omega, "omega", dict(lo=0.0, lo_open=True)),
+        (lambda s: s.structure.zeta, "zeta", dict(lo=0.0, hi=1.0, hi_open=True)),
+        (lambda s: s.damper.mu, "mu", dict(lo=0.0, lo_open=True)),
+        (lambda s: s.damper.d, "d", dict(lo=0.0)),
+        (lambda s: s.t1, "t1", dict(lo=0.0, lo_open=True)),
+    ]
+    law = dm.contact
+    inner = getattr(law, "law", law)
+    for name in ("omega1", "zeta1", "alpha", "K", "chi"):
+        if hasattr(inner, name):
+            lo_open = name in ("omega1", "K")
+            hi = 1.0 if name == "alpha" else None
+            path = (lambda nm: (lambda s: getattr(getattr(s.damper.contact, "law", s.damper.contact), nm)))(name)
+            checks.append((path, name, dict(lo=0.0, lo_open=lo_open, hi=hi)))
+    for path, name, kw in checks:
+        scene = eqx.tree_at(path, scene, traced_range(path(scene), name, **kw))
+    del st
+    return scene
+
+
+@eqx.filter_jit
+def _run(route, scene, ts):
+    return route.run(_checked(scene), ts)
+
+
+def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_save: int = 1001):
+    """Simulate a scene over [0, t1].
+
+    **Arguments:**
+    - `scene`: the `Scene`.
+    - `route`: `Exact(...)`, `Hybrid(...)` or `Smooth(...)`; by default the cheapest route that is
+      exact for the scene (`Exact` for Kelvin-Voigt, clamped Kelvin-Voigt or restitution with
+      free or harmonic forcing; `Hybrid` otherwise).
+    - `ts`: save times (increasing, within [0, t1]); by default `n_save` evenly spaced times
+      from 0 to t1 inclusive.
+    - `n_save`: number of save times when `ts` is not given, >= 2.
+
+    **Returns:** a `Trajectory`.
+
+    Example:
+        >>> import jaxdamper as jd
+        >>> scene = jd.io.reference_scene()
+        >>> traj = jd.simulate(scene, n_save=11)
+        >>> int(traj.impacts.count) > 0
+        True
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"Argument `scene` must be a Scene, but is {type(scene).__name__}.")
+    if route is None:
+        route = default_route(scene)
+    if not isinstance(route, AbstractRoute):
+        raise TypeError(
+            f"Argument `route` must be Exact, Hybrid or Smooth, but is {type(route).__name__}."
+        )
+    reason = route.supports(scene)
+    if reason is not None:
+        raise NotImplementedError(reason + "; use route=Hybrid(...).")
+    if ts is None:
+        if int(n_save) < 2:
+            raise ValueError(f"Argument `n_save` must be >= 2, but is {n_save}.")
+        ts = jnp.linspace(0.0, 1.0, int(n_save)) * scene.t1
+    else:
+        ts = jnp.asarray(ts, dtype=jnp.float64)
+        if ts.ndim != 1 or ts.shape[0] < 1:
+            raise ValueError(f"Argument `ts` must be a 1-d array of save times, but has shape {ts.shape}.")
+    return _run(route, scene, ts)

@@ -1,0 +1,112 @@
+"""The result of a simulation: saved states, impacts and the energy account."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+
+class EnergyAccount(eqx.Module):
+    r"""Energy terms at the save times (each an array shaped like `Trajectory.ts`), in J.
+
+    - `structural`: $E = M(\dot x_1^2 + \omega^2 x_1^2)/2$ (the paper's E of Fig. 3).
+    - `impact_kinetic`: $m\dot x_2^2/2$.
+    - `contact_potential`: elastic energy stored in an active contact.
+    - `dissipated_structure`: $\int_0^t c\,\dot x_1^2\,dt$.
+    - `dissipated_contact`: energy lost in the contacts: the dashpot's $\int c_1\dot\delta^2 dt$,
+      elastic energy abandoned when a clamped contact releases, and the kinetic energy removed
+      by restitution resets.
+    - `external_work`: $\int_0^t F(t)\dot x_1\,dt$.
+
+    The balance `structural + impact_kinetic + contact_potential + dissipated_structure +
+    dissipated_contact - external_work` is constant; `residual` gives its drift from t = 0.
+    """
+
+    structural: jnp.ndarray
+    impact_kinetic: jnp.ndarray
+    contact_potential: jnp.ndarray
+    dissipated_structure: jnp.ndarray
+    dissipated_contact: jnp.ndarray
+    external_work: jnp.ndarray
+
+    @property
+    def total(self):
+        return (
+            self.structural
+            + self.impact_kinetic
+            + self.contact_potential
+            + self.dissipated_structure
+            + self.dissipated_contact
+            - self.external_work
+        )
+
+    def residual(self):
+        """Drift of the energy balance from t = 0, relative to the initial mechanical energy."""
+        e0 = self.structural[0] + self.impact_kinetic[0] + self.contact_potential[0]
+        return (self.total - self.total[0]) / jnp.where(e0 > 0, e0, 1.0)
+
+
+class Impacts(eqx.Module):
+    """Contacts found in [0, t1], in fixed-size arrays with a `valid` mask (jit-friendly).
+
+    A contact starts when the impact mass reaches a wall (`t_start`) and ends when it leaves it
+    (`t_end`, NaN if still in contact at t1); for the restitution rule both are the reset time.
+    `wall` is +1 (right, y > d/2) or -1 (left). `v_rel_before` and `v_rel_after` are
+    $\\dot y = \\dot x_2 - \\dot x_1$ at the start and the end of the contact.
+    """
+
+    t_start: jnp.ndarray
+    t_end: jnp.ndarray
+    wall: jnp.ndarray
+    v_rel_before: jnp.ndarray
+    v_rel_after: jnp.ndarray
+    valid: jnp.ndarray
+
+    @property
+    def count(self):
+        return jnp.sum(self.valid)
+
+    def as_list(self):
+        """The valid impacts as a list of dicts (outside jit)."""
+        out = []
+        for i in range(int(self.valid.shape[0])):
+            if bool(self.valid[i]):
+                out.append(
+                    {
+                        "t_start": float(self.t_start[i]),
+                        "t_end": float(self.t_end[i]),
+                        "wall": int(self.wall[i]),
+                        "v_rel_before": float(self.v_rel_before[i]),
+                        "v_rel_after": float(self.v_rel_after[i]),
+                    }
+                )
+        return out
+
+
+class Trajectory(eqx.Module):
+    r"""Saved states at `ts`, the impacts and the energy account.
+
+    `rms_x1` and `energy_integral` are exact integrals over [0, t1] on the exact route (and
+    quadratures of the ODE on the others), not sample averages.
+    """
+
+    ts: jnp.ndarray
+    x1: jnp.ndarray
+    v1: jnp.ndarray
+    x2: jnp.ndarray
+    v2: jnp.ndarray
+    impacts: Impacts
+    energy: EnergyAccount
+    int_x1_sq: jnp.ndarray
+    int_energy: jnp.ndarray
+    t1: jnp.ndarray
+    n_events: jnp.ndarray
+
+    @property
+    def y(self):
+        return self.x2 - self.x1
+
+    @property
+    def rms_x1(self):
+        r"""$\sqrt{\frac{1}{t_1}\int_0^{t_1} x_1^2\,dt}$."""
+        return jnp.sqrt(self.int_x1_sq / self.t1)

@@ -1,0 +1,207 @@
+"""Scene files: JSON in the paper's notation, loaded into a `Scene` and nothing else.
+
+```
+{"structure": {"kind": "sdof", "M": 1.0, "omega": 6.283185307179586, "zeta": 0.01},
+ "damper": {"kind": "impact", "mu": 0.05, "d": 0.0795774715459477,
+            "contact": {"law": "kelvin-voigt", "omega1": 314.159, "zeta1": 0.1, "clamped": false}},
+ "initial": {"x1": 0.0, "v1": 1.0, "x2": 0.0, "v2": 1.0},
+ "forcing": {"kind": "harmonic", "F": 1.0, "Omega": 6.0, "phase": 0.0},
+ "t1": 20.0}
+```
+Contact laws: `kelvin-voigt` (`omega1`, `zeta1`, or `k1`, `c1`; optional `clamped`),
+`hunt-crossley` (`K`, `chi`, optional `n` = 1.5, `clamped`), `restitution` (`alpha`).
+`forcing` is optional (`{"kind": "none"}` by default). Errors name the key and the range.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from ._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution
+from ._scene import SDOF, Harmonic, ImpactDamper, InitialState, NoForcing, Scene
+
+
+class SceneFileError(ValueError):
+    """A scene file that cannot be loaded; the message names the key and the allowed range."""
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _num(obj, key, path, lo=None, hi=None, lo_open=False, hi_open=False, default=None):
+    where = f"{path}.{key}" if path else key
+    if key not in obj:
+        if default is not None:
+            return default
+        raise SceneFileError(f"{where}: missing (a number is required)")
+    v = obj[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise SceneFileError(f"{where}: must be a number, but is {json.dumps(v)}")
+    v = float(v)
+    bad = not math.isfinite(v)
+    if lo is not None:
+        bad |= v < lo or (lo_open and v == lo)
+    if hi is not None:
+        bad |= v > hi or (hi_open and v == hi)
+    if bad:
+        lo_s = "" if lo is None else (f"> {lo}" if lo_open else f">= {lo}")
+        hi_s = "" if hi is None else (f"< {hi}" if hi_open else f"<= {hi}")
+        rng = " and ".join(s for s in (lo_s, hi_s) if s) or "finite"
+        raise SceneFileError(f"{where}: must be {rng} (finite), but is {v!r}")
+    return v
+
+
+def _obj(parent, key, path, allowed, required=True):
+    where = f"{path}.{key}" if path else key
+    if key not in parent:
+        if required:
+            raise SceneFileError(f"{where}: missing (an object is required)")
+        return None
+    obj = parent[key]
+    if not isinstance(obj, dict):
+        raise SceneFileError(f"{where}: must be an object, but is {json.dumps(obj)}")
+    unknown = sorted(set(obj) - set(allowed))
+    if unknown:
+        raise SceneFileError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    return obj
+
+
+def _kind(obj, key, path, choices):
+    where = f"{path}.{key}"
+    v = obj.get(key)
+    if v not in choices:
+        raise SceneFileError(f"{where}: must be one of {', '.join(choices)}, but is {json.dumps(v)}")
+    return v
+
+
+def _contact(c, path):
+    law = _kind(c, "law", path, ("kelvin-voigt", "hunt-crossley", "restitution"))
+    clamped = c.get("clamped", False)
+    if not isinstance(clamped, bool):
+        raise SceneFileError(f"{path}.clamped: must be true or false, but is {json.dumps(clamped)}")
+    if law == "kelvin-voigt":
+        if "k1" in c or "c1" in c:
+            raise SceneFileError(
+                f"{path}.k1: on an SDOF give omega1 and zeta1 (k1, c1 need the impact mass in kg; "
+                "use omega1 = sqrt(k1/m), zeta1 = c1/(2 m omega1))"
+            )
+        out = KelvinVoigt(
+            _num(c, "omega1", path, lo=0.0, lo_open=True), _num(c, "zeta1", path, lo=0.0)
+        )
+    elif law == "hunt-crossley":
+        out = HuntCrossley(
+            _num(c, "K", path, lo=0.0, lo_open=True),
+            _num(c, "chi", path, lo=0.0),
+            n=_num(c, "n", path, lo=1.0, default=1.5),
+        )
+    else:
+        if clamped:
+            raise SceneFileError(f"{path}.clamped: the restitution rule has no force to clamp")
+        return Restitution(_num(c, "alpha", path, lo=0.0, hi=1.0))
+    return Clamped(out) if clamped else out
+
+
+_CONTACT_KEYS = {"law", "omega1", "zeta1", "k1", "c1", "clamped", "K", "chi", "n", "alpha"}
+
+
+def scene_from_dict(data: dict) -> Scene:
+    """Build a `Scene` from a scene-file dictionary, raising `SceneFileError` naming the key."""
+    if not isinstance(data, dict):
+        raise SceneFileError("scene: the file must hold a JSON object")
+    top = {"structure", "damper", "initial", "t1", "forcing", "name", "comment"}
+    unknown = sorted(set(data) - top)
+    if unknown:
+        raise SceneFileError(f"{unknown[0]}: unknown key (allowed: {', '.join(sorted(top))})")
+    s = _obj(data, "structure", "", {"kind", "M", "omega", "zeta"})
+    _kind(s, "kind", "structure", ("sdof",))
+    structure = SDOF(
+        M=_num(s, "M", "structure", lo=0.0, lo_open=True),
+        omega=_num(s, "omega", "structure", lo=0.0, lo_open=True),
+        zeta=_num(s, "zeta", "structure", lo=0.0, hi=1.0, hi_open=True, default=0.0),
+    )
+    dmp = _obj(data, "damper", "", {"kind", "mu", "d", "contact"})
+    _kind(dmp, "kind", "damper", ("impact",))
+    c = _obj(dmp, "contact", "damper", _CONTACT_KEYS)
+    damper = ImpactDamper(
+        mu=_num(dmp, "mu", "damper", lo=0.0, lo_open=True),
+        d=_num(dmp, "d", "damper", lo=0.0),
+        contact=_contact(c, "damper.contact"),
+    )
+    i = _obj(data, "initial", "", {"x1", "v1", "x2", "v2"})
+    initial = InitialState(**{k: _num(i, k, "initial", default=0.0) for k in ("x1", "v1", "x2", "v2")})
+    t1 = _num(data, "t1", "", lo=0.0, lo_open=True)
+    f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase"}, required=False)
+    forcing = NoForcing()
+    if f is not None:
+        kind = _kind(f, "kind", "forcing", ("none", "harmonic"))
+        if kind == "harmonic":
+            forcing = Harmonic(
+                _num(f, "F", "forcing"),
+                _num(f, "Omega", "forcing", lo=0.0, lo_open=True),
+                _num(f, "phase", "forcing", default=0.0),
+            )
+    return Scene(structure=structure, damper=damper, initial=initial, t1=t1, forcing=forcing)
+
+
+def load_scene(path) -> Scene:
+    """Load a scene file (JSON). Raises `SceneFileError` for malformed files or bad values."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as err:
+        raise SceneFileError(f"{path}: cannot read the scene file ({err.strerror})") from err
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise SceneFileError(f"{path}: malformed JSON at line {err.lineno} column {err.colno}: {err.msg}") from err
+    return scene_from_dict(data)
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """The scene-file dictionary of a scene (inverse of `scene_from_dict`)."""
+    law = scene.damper.contact
+    clamped = isinstance(law, Clamped)
+    inner = law.law if clamped else law
+    if isinstance(inner, KelvinVoigt):
+        c = {"law": "kelvin-voigt", "omega1": float(inner.omega1), "zeta1": float(inner.zeta1), "clamped": clamped}
+    elif isinstance(inner, HuntCrossley):
+        c = {"law": "hunt-crossley", "K": float(inner.K), "chi": float(inner.chi), "n": inner.n, "clamped": clamped}
+    else:
+        c = {"law": "restitution", "alpha": float(inner.alpha)}
+    out = {
+        "structure": {"kind": "sdof", "M": float(scene.structure.M), "omega": float(scene.structure.omega),
+                      "zeta": float(scene.structure.zeta)},
+        "damper": {"kind": "impact", "mu": float(scene.damper.mu), "d": float(scene.damper.d), "contact": c},
+        "initial": {k: float(getattr(scene.initial, k)) for k in ("x1", "v1", "x2", "v2")},
+        "t1": float(scene.t1),
+    }
+    if isinstance(scene.forcing, Harmonic):
+        out["forcing"] = {"kind": "harmonic", "F": float(scene.forcing.F), "Omega": float(scene.forcing.Omega),
+                          "phase": float(scene.forcing.phase)}
+    return out
+
+
+REFERENCE_SCENE = {
+    "name": "reference",
+    "comment": "SDOF free decay: M = 1, omega = 2 pi, zeta = 0.01, mu = 0.05, omega1 = 50 omega, "
+    "zeta1 = 0.1, d = 0.5 v0/omega, both masses released together at v0 = 1, 20 periods.",
+    "structure": {"kind": "sdof", "M": 1.0, "omega": _TWO_PI, "zeta": 0.01},
+    "damper": {
+        "kind": "impact",
+        "mu": 0.05,
+        "d": 0.5 / _TWO_PI,
+        "contact": {"law": "kelvin-voigt", "omega1": 50 * _TWO_PI, "zeta1": 0.1, "clamped": False},
+    },
+    "initial": {"x1": 0.0, "v1": 1.0, "x2": 0.0, "v2": 1.0},
+    "t1": 20.0,
+}
+
+
+def reference_scene(**overrides) -> Scene:
+    """The project's reference scene (scene 1 of the benchmarks); keyword overrides replace
+    top-level entries of `REFERENCE_SCENE` (e.g. `t1=5.0`)."""
+    data = json.loads(json.dumps(REFERENCE_SCENE))
+    data.update(overrides)
+    return scene_from_dict(data)
