@@ -109,8 +109,26 @@ def _hermite_min(a, b, da, db, h):
     return jnp.min(cand)
 
 
-def _newton_bracket(fun, lo, hi, flo, tol, maxiter=60):
-    """Safeguarded Newton for a root of `fun` (returns f, f') in [lo, hi], sign(f(lo)) = flo."""
+def _hermite_coeffs(a, b, da, db, h):
+    c2 = (3 * (b - a) / h - 2 * da - db) / h
+    c3 = (da + db - 2 * (b - a) / h) / h**2
+    return c2, c3
+
+
+def _taylor_propagate(A, s, z, order=12):
+    """$e^{As}z$ by a Taylor polynomial (Horner); used only within one search interval, where
+    $\rho(A)s \le 2\pi/n_{grid}$, so the truncation error is below (2 pi/n_grid)^13/13!, 2e-20
+    relative at n_grid = 32 (7e-12 at n_grid = 8). The replay recomputes every state with expm."""
+    out = z
+    for k in range(order, 0, -1):
+        out = z + (s / k) * (A @ out)
+    return out
+
+
+def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
+    """Safeguarded Newton for a root of `fun` (returns f, f') in [lo, hi] with sign(f(lo)) =
+    `flo`, started at `s0`; bisects whenever a Newton step leaves the bracket. Skipped
+    (returns s0) where `active` is False."""
 
     def cond(c):
         lo, hi, s, it, done = c
@@ -130,10 +148,10 @@ def _newton_bracket(fun, lo, hi, flo, tol, maxiter=60):
         done = (f == 0) | (jnp.abs(sn - s) <= tol) | ((hi - lo) <= tol)
         return lo, hi, sn, it + 1, done
 
-    lo, hi, s, it, done = jax.lax.while_loop(
-        cond, body, (lo, hi, 0.5 * (lo + hi), jnp.asarray(0), jnp.asarray(False))
-    )
-    return s, done
+    s0 = jnp.clip(s0, lo, hi)
+    s0 = jnp.where((s0 > lo) & (s0 < hi), s0, 0.5 * (lo + hi))
+    lo, hi, s, it, done = jax.lax.while_loop(cond, body, (lo, hi, s0, jnp.asarray(0), ~active))
+    return s
 
 
 class Exact(AbstractRoute):
@@ -188,23 +206,46 @@ class Exact(AbstractRoute):
             A = model.A[r]
 
             def ell_at(g, s, z_a):
-                zs = expm(A * s) @ z_a
-                e, de, dde, idx = _guard_values(model, r, zs[None])
-                return e[0, g], de[0, g], dde[0, g], idx[0, g]
+                zs = _taylor_propagate(A, s, z_a)
+                P = model.pieces[r, g]  # (2 pieces, n)
+                dz = A @ zs
+                vals = P @ zs
+                k = jnp.argmin(vals)
+                sg = model.sign[r, g]
+                return sg * vals[k], sg * (P[k] @ dz), sg * (P[k] @ (A @ dz)), k
 
             def refine(g, z_a, h, a, b, da, db, kind):
-                """Root in (0, h] of guard g from grid state z_a, or inf. kind: 0 cross,
-                1 interior min (graze), 2 immediate at 0, 3 start excursion."""
-                tol = 1e-13 * h
+                """Root in [0, h] of guard g from grid state z_a, or inf. kind: 0 sign change,
+                1 interior minimum (graze candidate), 2 leaving at once, 3 start excursion."""
+                tol = 1e-12 * h
+                c2, c3 = _hermite_coeffs(a, b, da, db, h)
+                # extremum of the cubic as the start for the exact extremum (kinds 1 and 3)
+                disc = jnp.sqrt(jnp.maximum(c2**2 - 3 * c3 * da, 0.0))
+                c3s = jnp.where(c3 != 0, c3, 1e-300)
+                ext0 = jnp.where(
+                    jnp.abs(c3) * h > 1e-12 * jnp.abs(c2),
+                    (-c2 + jnp.where(kind == 1, 1.0, -1.0) * disc) / (3 * c3s),
+                    -da / jnp.where(c2 != 0, 2 * c2, 1.0),
+                )
+                # root of the cubic in [0, h] for a sign change (Newton on the cubic from the
+                # secant estimate): the exact Newton below then needs two or three iterations
+                cub = lambda s: (a + s * (da + s * (c2 + s * c3)), da + s * (2 * c2 + 3 * s * c3))  # noqa: E731
+                sr = jnp.clip(h * a / jnp.where(a != b, a - b, 1.0), 0.0, h)
+                for _ in range(4):
+                    f, df = cub(sr)
+                    sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
+                need_ext = (kind == 1) | (kind == 3)
                 dfun = lambda s: ell_at(g, s, z_a)[1:3]  # noqa: E731
-                # extremum for kinds 1 and 3
-                s_ext, _ = _newton_bracket(dfun, 0.0, h, jnp.sign(da), tol)
+                s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
                 l_ext = ell_at(g, s_ext, z_a)[0]
                 lo = jnp.where(kind == 3, s_ext, 0.0)
                 hi = jnp.where(kind == 1, s_ext, h)
                 has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
+                # start the root search at the cubic's root in the bracket (bisection-safe)
+                root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
                 fun = lambda s: ell_at(g, s, z_a)[0:2]  # noqa: E731
-                root, _ = _newton_bracket(fun, lo, hi, 1.0, tol)
+                need_root = (kind == 0) | (need_ext & has)
+                root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
                 root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
                 root = jnp.where(kind == 2, 0.0, root)
                 has = has | (kind == 3)
@@ -239,9 +280,24 @@ class Exact(AbstractRoute):
                 kstar = jnp.argmax(anyk)
                 found_any = jnp.any(anyk)
                 z_a = Z[kstar]
-                roots, pieces = jax.vmap(
-                    lambda g: refine(g, z_a, dt, a[kstar, g], b[kstar, g], da[kstar, g], db[kstar, g], kind[kstar, g])
-                )(jnp.arange(2))
+
+                def no_refine(_):
+                    return jnp.asarray(jnp.inf), jnp.zeros((), dtype=jnp.int64)
+
+                # refine only the guards flagged in the first flagged interval
+                out = [
+                    jax.lax.cond(
+                        flag[kstar, g],
+                        lambda _, g=g: refine(
+                            g, z_a, dt, a[kstar, g], b[kstar, g], da[kstar, g], db[kstar, g], kind[kstar, g]
+                        ),
+                        no_refine,
+                        None,
+                    )
+                    for g in range(2)
+                ]
+                roots = jnp.stack([o[0] for o in out])
+                pieces = jnp.stack([o[1] for o in out])
                 roots = jnp.where(flag[kstar], roots, jnp.inf)
                 gbest = jnp.argmin(roots)
                 tbest = tk[kstar] + roots[gbest]
@@ -292,8 +348,8 @@ class Exact(AbstractRoute):
             r0,
             jnp.asarray(False),
             jnp.full((E,), jnp.inf),
-            jnp.zeros((E,), dtype=jnp.int32),
-            jnp.zeros((E,), dtype=jnp.int32),
+            jnp.zeros((E,), dtype=jnp.int64),
+            jnp.zeros((E,), dtype=jnp.int64),
         )
         i, t, z, r, done, T, Gd, Pc = jax.lax.while_loop(ev_cond, ev_body, init)
         overflow = ~done
@@ -388,7 +444,7 @@ class Exact(AbstractRoute):
             external_work=cum["w_ext"],
         )
         total = jax.tree_util.tree_map(jnp.sum, quad)
-        impacts = _impacts(model, te, zm, zp, rfrom, rto, valid)
+        impacts = impacts_from_events(model.restitution, te, zm, zp, rfrom, rto, valid)
         return Trajectory(
             ts=ts,
             x1=zs[:, X1],
@@ -418,11 +474,12 @@ def _quadratic_integrals(model: LinearModel, G, regime):
     return out
 
 
-def _impacts(model, te, zm, zp, rfrom, rto, valid):
+def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid):
+    """Pair the switching events into contacts (entry, then the exit that follows it)."""
     vrel_m = zm[:, V2] - zm[:, V1]
     vrel_p = zp[:, V2] - zp[:, V1]
     wall_of = jnp.asarray([0, 1, -1])
-    if model.restitution:
+    if restitution:
         ok = valid
         wall = jnp.where(vrel_m > 0, 1, -1)
         return Impacts(te, te, jnp.where(ok, wall, 0), vrel_m, vrel_p, ok)
