@@ -116,7 +116,7 @@ def _hermite_coeffs(a, b, da, db, h):
 
 
 def _taylor_propagate(A, s, z, order=12):
-    """$e^{As}z$ by a Taylor polynomial (Horner); used only within one search interval, where
+    r"""$e^{As}z$ by a Taylor polynomial (Horner); used only within one search interval, where
     $\rho(A)s \le 2\pi/n_{grid}$, so the truncation error is below (2 pi/n_grid)^13/13!, 2e-20
     relative at n_grid = 32 (7e-12 at n_grid = 8). The replay recomputes every state with expm."""
     out = z

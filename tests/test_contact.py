@@ -1,0 +1,90 @@
+"""Single impacts against Eqs. 26-27 (Figs. 4-5), other laws on the hybrid route, smooth route order."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdamper as jd
+from jaxdamper import analytic
+
+W_STRUCT = 1e-5  # structure frequency << contact frequency: Eq. 24 neglects the structure's
+# spring; its effect on alpha and tau is O((omega/omega_n)^2) = 1e-10 here.
+
+
+def single_impact(beta, clamped, mu=0.05, omega1=1.0, route=None):
+    """One contact of the impact mass, arriving at unit relative speed on the right wall."""
+    zeta1 = beta / math.sqrt(1 + mu)
+    law = jd.KelvinVoigt(omega1, zeta1)
+    scene = jd.Scene(jd.SDOF(1.0, W_STRUCT, 0.0), jd.ImpactDamper(mu, 0.0, jd.Clamped(law) if clamped else law),
+                     jd.InitialState(0.0, 0.0, 0.0, 1.0), t1=12.0)
+    tr = jd.simulate(scene, route or jd.Exact(max_events=8), n_save=2)
+    imp = tr.impacts.as_list()[0]
+    return -imp["v_rel_after"] / imp["v_rel_before"], imp["t_end"] - imp["t_start"], tr
+
+
+@pytest.mark.parametrize("beta", [0.05, 0.3, 0.7, 1.0, 1.5, 3.0])
+def test_clamped_contact_reproduces_eqs_26_27(beta):
+    alpha, tau, _ = single_impact(beta, clamped=True)
+    wn = math.sqrt(1.05)
+    assert abs(alpha - analytic.restitution_eq27(beta)) < 1e-9
+    assert abs(wn * tau - wn * analytic.contact_duration_eq26(beta, wn)) < 1e-9
+
+
+def test_beta_one_gives_e_minus_two():
+    alpha, _, _ = single_impact(1.0, clamped=True)
+    assert abs(alpha - math.exp(-2)) < 1e-9
+    assert abs(analytic.beta_from_restitution(math.exp(-2)) - 1.0) < 1e-12
+
+
+@pytest.mark.parametrize("beta", [0.1, 0.5])
+def test_unclamped_restitution_differs(beta):
+    alpha, tau, _ = single_impact(beta, clamped=False)
+    assert abs(alpha - analytic.restitution_unclamped(beta)) < 1e-9
+    assert alpha < analytic.restitution_eq27(beta)
+
+
+def test_dalpha_dbeta_closed_form_against_differences():
+    for beta in (0.2, 0.9, 1.0, 2.5):
+        h = 1e-6
+        fd = (analytic.restitution_eq27(beta + h) - analytic.restitution_eq27(beta - h)) / (2 * h)
+        assert abs(analytic.dalpha_dbeta_eq27(beta) - fd) < 1e-7
+
+
+def test_hunt_crossley_hybrid_energy_balance_and_continuity():
+    """Hunt-Crossley runs on the hybrid route (the exact route refuses it) and its energy account
+    closes to the solver tolerance."""
+    law = jd.HuntCrossley(K=2e6, chi=0.5, n=1.5)
+    scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(0.05, 0.08, law),
+                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=3.0)
+    tr = jd.simulate(scene, n_save=301)  # default route: hybrid
+    assert int(tr.impacts.count) > 3
+    assert float(jnp.max(jnp.abs(tr.energy.residual()))) < 1e-6
+    with pytest.raises(NotImplementedError, match="piecewise-linear contact law"):
+        jd.simulate(scene, jd.Exact())
+
+
+def test_clamped_kv_hybrid_matches_exact():
+    scene = jd.io.reference_scene(t1=3.0)
+    law = jd.Clamped(scene.damper.contact)
+    scene = jd.Scene(scene.structure, jd.ImpactDamper(scene.damper.mu, scene.damper.d, law), scene.initial, 3.0)
+    ts = jnp.linspace(0, 3.0, 301)
+    ex = jd.simulate(scene, jd.Exact(), ts=ts)
+    hy = jd.simulate(scene, jd.Hybrid(rtol=1e-11, atol=1e-13), ts=ts)
+    assert int(ex.impacts.count) == int(hy.impacts.count) > 5
+    assert float(jnp.max(jnp.abs(ex.x1 - hy.x1))) < 1e-7 * float(jnp.max(jnp.abs(ex.x1)))
+    # the clamped release abandons stored elastic energy, booked as contact dissipation
+    assert float(jnp.max(jnp.abs(ex.energy.residual()))) < 1e-9
+    assert float(jnp.max(jnp.abs(hy.energy.residual()))) < 1e-7
+
+
+def test_smooth_route_converges_as_eps_shrinks(ref5):
+    ts = jnp.linspace(0, 5.0, 201)
+    ex = jd.simulate(ref5, jd.Exact(), ts=ts)
+    d = float(ref5.damper.d)
+    epss = np.array([1e-3, 1e-4, 1e-5]) * d
+    errs = [float(jnp.max(jnp.abs(jd.simulate(ref5, jd.Smooth(eps=e, rtol=1e-10, atol=1e-12), ts=ts).x1 - ex.x1)))
+            for e in epss]
+    order = np.polyfit(np.log10(epss), np.log10(errs), 1)[0]
+    assert order > 1.5, (errs, order)

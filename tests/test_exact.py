@@ -1,0 +1,213 @@
+"""The exact route against independent references and closed-form limits."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+import jaxdamper as jd
+from jaxdamper import analytic
+
+TS = jnp.linspace(0.0, 5.0, 501)
+
+
+@pytest.fixture(scope="module")
+def exact5(ref5):
+    return jd.simulate(ref5, jd.Exact(), ts=TS)
+
+
+def _scipy_events(scene, rtol=1e-12, atol=1e-14):
+    """An independent reference: scipy DOP853 restarted at every switch (unclamped KV)."""
+    st, dm = scene.structure, scene.damper
+    M, w, z = float(st.M), float(st.omega), float(st.zeta)
+    mu, d = float(dm.mu), float(dm.d)
+    w1, z1 = float(dm.contact.omega1), float(dm.contact.zeta1)
+
+    def rhs(t, y, s):
+        x1, v1, x2, v2 = y
+        f = 0.0
+        if s != 0:
+            delta = s * (x2 - x1) - d / 2
+            f = s * (w1**2 * delta + 2 * z1 * w1 * s * (v2 - v1))  # force on main mass / m
+        return [v1, -(w**2) * x1 - 2 * z * w * v1 + mu * f, v2, -f]
+
+    def make_events(s):
+        if s == 0:
+            evs = [lambda t, y, s=s: (y[2] - y[0]) - d / 2, lambda t, y, s=s: -(y[2] - y[0]) - d / 2]
+            for e in evs:
+                e.terminal, e.direction = True, 1
+        else:
+            evs = [lambda t, y, s=s: s * (y[2] - y[0]) - d / 2]
+            evs[0].terminal, evs[0].direction = True, -1
+        return evs
+
+    t, y, s = 0.0, np.array([float(v) for v in scene.initial.as_array()]), 0
+    t1 = float(scene.t1)
+    starts = []
+    while t < t1:
+        evs = make_events(s)
+        sol = scipy.integrate.solve_ivp(rhs, (t, t1), y, method="DOP853", rtol=rtol, atol=atol,
+                                        events=evs, args=(s,), dense_output=True)
+        hit = [i for i, te in enumerate(sol.t_events) if len(te)]
+        if not hit:
+            break
+        i = hit[0]
+        t, y = sol.t_events[i][0], sol.y_events[i][0]
+        if s == 0:
+            starts.append(t)
+            s = 1 if i == 0 else -1
+        else:
+            s = 0
+    return np.array(starts)
+
+
+def test_exact_matches_scipy_with_events(ref5, exact5):
+    starts = _scipy_events(ref5)
+    n = int(exact5.impacts.count)
+    assert n == len(starts) == 21
+    ours = np.asarray(exact5.impacts.t_start)[np.asarray(exact5.impacts.valid)]
+    # DOP853 at rtol 1e-12 locates events to ~1e-11 s; the impact sequence is well conditioned
+    np.testing.assert_allclose(ours, starts, atol=1e-9, rtol=0)
+
+
+def test_exact_vs_hybrid():
+    """Exact against hybrid (Tsit5, rtol 1e-12) over 4 periods (17 contacts). The horizon: the
+    exact route's own round-off growth through the impacts stays ~1e-12 here (over 20 periods it
+    reaches ~3e-8 in the impact times), while the hybrid route's event times, root-found on
+    Tsit5's dense output, drift to 1.3e-9 by the 20th contact (5 periods); Dopri8 was worse
+    (1.5e-8), so its error is the event location, not the step error."""
+    scene = jd.io.reference_scene(t1=4.0)
+    ts = jnp.linspace(0.0, 4.0, 401)
+    exact5 = jd.simulate(scene, jd.Exact(), ts=ts)
+    hyb = jd.simulate(scene, jd.Hybrid(rtol=1e-12, atol=1e-14), ts=ts)
+    scale = float(jnp.max(jnp.abs(exact5.x1)))
+    assert float(jnp.max(jnp.abs(exact5.x1 - hyb.x1))) / scale < 1e-8
+    te = np.asarray(exact5.impacts.t_start)[np.asarray(exact5.impacts.valid)]
+    th = np.asarray(hyb.impacts.t_start)[np.asarray(hyb.impacts.valid)]
+    assert te.shape == th.shape
+    np.testing.assert_allclose(te, th, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(float(exact5.rms_x1), float(hyb.rms_x1), rtol=1e-9)
+
+
+def test_hybrid_convergence_order(ref5, exact5):
+    """Hybrid error in x1 against exact scales like rtol^p with p near 1 (PID control of the
+    local error of a 5th-order pair gives global error roughly proportional to rtol)."""
+    rtols = [1e-6, 1e-8, 1e-10]
+    errs = []
+    for r in rtols:
+        h = jd.simulate(ref5, jd.Hybrid(rtol=r, atol=r * 1e-2), ts=TS)
+        errs.append(float(jnp.max(jnp.abs(h.x1 - exact5.x1))))
+    slope = np.polyfit(np.log10(rtols), np.log10(errs), 1)[0]
+    assert 0.6 < slope < 1.4, (errs, slope)
+
+
+def test_energy_balance_exact(exact5):
+    # exact quadratures: the residual is round-off accumulated over 42 switches
+    assert float(jnp.max(jnp.abs(exact5.energy.residual()))) < 1e-9
+
+
+def test_d_zero_is_linear_tuned_system():
+    """d = 0 with the unclamped law is exactly the linear system of Eqs. 5-6."""
+    w, z, mu, w1, z1 = 2 * math.pi, 0.01, 0.01, 2 * math.pi, 0.1
+    scene = jd.Scene(jd.SDOF(1.0, w, z), jd.ImpactDamper(mu, 0.0, jd.KelvinVoigt(w1, z1)),
+                     jd.InitialState(0.0, 1.0, 0.3, 1.0), t1=3.0)
+    ts = np.linspace(0, 3.0, 31)
+    tr = jd.simulate(scene, jd.Exact(max_events=512), ts=ts)
+    A = np.array([
+        [0, 1, 0, 0],
+        [-(w**2) - mu * w1**2, -2 * z * w - mu * 2 * z1 * w1, mu * w1**2, mu * 2 * z1 * w1],
+        [0, 0, 0, 1],
+        [w1**2, 2 * z1 * w1, -(w1**2), -2 * z1 * w1],
+    ])
+    y0 = np.array([0.0, 1.0, 0.3, 1.0])
+    ref = np.array([scipy.linalg.expm(A * t) @ y0 for t in ts])
+    np.testing.assert_allclose(np.asarray(tr.x1), ref[:, 0], atol=1e-11)
+    np.testing.assert_allclose(np.asarray(tr.x2), ref[:, 2], atol=1e-11)
+
+
+def test_large_clearance_is_bare_oscillator():
+    """With d beyond the motion there is no impact: Eq. 19 for x1 and Eq. 20 for x2."""
+    w, z = 2 * math.pi, 0.02
+    scene = jd.Scene(jd.SDOF(1.0, w, z), jd.ImpactDamper(0.05, 10.0, jd.KelvinVoigt(50 * w, 0.1)),
+                     jd.InitialState(0.1, 0.5, 0.0, 0.2), t1=4.0)
+    ts = np.linspace(0, 4.0, 41)
+    tr = jd.simulate(scene, ts=ts)
+    wd = w * math.sqrt(1 - z**2)
+    x1 = np.exp(-z * w * ts) * (0.1 * np.cos(wd * ts) + (0.5 + z * w * 0.1) / wd * np.sin(wd * ts))
+    assert int(tr.impacts.count) == 0
+    np.testing.assert_allclose(np.asarray(tr.x1), x1, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(tr.x2), 0.2 * ts, atol=1e-13)
+
+
+@pytest.mark.parametrize("excess, expected", [(1e-7, 1), (-1e-7, 0)])
+def test_grazing_contact_is_not_missed(excess, expected):
+    """max|y| = 1/omega exactly at t = T/4; a wall 1e-7 inside it is touched once, a wall 1e-7
+    outside is not. Both fall well inside one search interval (T/32)."""
+    w = 2 * math.pi
+    half = (1 / w) * (1 - excess)
+    scene = jd.Scene(jd.SDOF(1.0, w, 0.0), jd.ImpactDamper(1e-3, 2 * half, jd.Clamped(jd.KelvinVoigt(50 * w, 0.1))),
+                     jd.InitialState(0.0, 1.0, 0.0, 0.0), t1=0.5)
+    tr = jd.simulate(scene, jd.Exact())
+    assert int(tr.impacts.count) == expected
+
+
+def test_restitution_rule_resets():
+    """Eq. 4 (v_rel after = -alpha v_rel before) holds at every reset of the exact route, and the
+    closed-form Eq. 3 keeps momentum and restitution to round-off."""
+    alpha, mu = 0.8, 0.05
+    scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(mu, 0.1, jd.Restitution(alpha)),
+                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=3.0)
+    tr = jd.simulate(scene, jd.Exact())
+    imp = tr.impacts.as_list()
+    assert len(imp) == 12
+    for i in imp:
+        assert abs(i["v_rel_after"] + alpha * i["v_rel_before"]) <= 1e-12 * abs(i["v_rel_before"])
+    assert float(jnp.max(jnp.abs(tr.energy.residual()))) < 1e-10
+    rng = np.random.default_rng(0)
+    for v1, v2 in rng.normal(size=(20, 2)):
+        v1p, v2p = analytic.restitution_reset(v1, v2, mu, alpha)
+        assert abs((v1p + mu * v2p) - (v1 + mu * v2)) < 1e-12
+        assert abs((v2p - v1p) + alpha * (v2 - v1)) < 1e-12
+
+
+def test_vmap_over_clearance_matches_loop(ref5):
+    ds = jnp.array([0.05, 0.08, 0.12])
+
+    def rms(d):
+        scene = jax.tree_util.tree_map(lambda x: x, ref5)
+        scene = jd.Scene(ref5.structure, jd.ImpactDamper(ref5.damper.mu, d, ref5.damper.contact),
+                         ref5.initial, ref5.t1)
+        return jd.simulate(scene, jd.Exact(), n_save=2).rms_x1
+
+    batched = jax.vmap(rms)(ds)
+    loop = jnp.stack([rms(d) for d in ds])
+    np.testing.assert_allclose(np.asarray(batched), np.asarray(loop), rtol=1e-13)
+
+
+def test_gradient_wrt_clearance_matches_finite_differences(ref5):
+    """d enters only through the switching surfaces: the replay's implicit-function step makes
+    the gradient exact. Central differences with h = 1e-6 d have truncation error ~h^2 ~ 1e-12."""
+
+    def rms(d):
+        scene = jd.Scene(ref5.structure, jd.ImpactDamper(ref5.damper.mu, d, ref5.damper.contact),
+                         ref5.initial, ref5.t1)
+        return jd.simulate(scene, jd.Exact(), n_save=2).rms_x1
+
+    d0 = float(ref5.damper.d)
+    g = float(jax.grad(rms)(d0))
+    h = 1e-6 * d0
+    fd = (float(rms(d0 + h)) - float(rms(d0 - h))) / (2 * h)
+    assert abs(g - fd) <= 1e-6 * abs(fd), (g, fd)
+
+
+def test_chattering_restitution_raises_with_advice():
+    """alpha = 0.6 in a 5 cm clearance: the mass comes to rest on a wall through infinitely many
+    resets in finite time (Zeno). The route says so instead of returning a truncated answer."""
+    scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(0.05, 0.05, jd.Restitution(0.6)),
+                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=3.0)
+    with pytest.raises(Exception, match="more than max_events=64 switching events"):
+        jd.simulate(scene, jd.Exact(max_events=64))
