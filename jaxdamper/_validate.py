@@ -49,8 +49,9 @@ def check_range(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False
     if v is None:
         return
     if not math.isfinite(v) or not _inside(v, lo, hi, lo_open, hi_open):
+        unit_s = f" (in {unit.strip()})" if unit else ""
         raise ValueError(
-            f"Argument `{name}` must be {describe(lo, hi, lo_open, hi_open)}{unit}, but is {v!r}."
+            f"Argument `{name}`{unit_s} must be {describe(lo, hi, lo_open, hi_open)}, but is {v!r}."
         )
 
 

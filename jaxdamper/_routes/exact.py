@@ -444,7 +444,7 @@ class Exact(AbstractRoute):
             external_work=cum["w_ext"],
         )
         total = jax.tree_util.tree_map(jnp.sum, quad)
-        impacts = impacts_from_events(model.restitution, te, zm, zp, rfrom, rto, valid)
+        impacts = impacts_from_events(model.restitution, te, zm, zp, rfrom, rto, valid, r0, z0)
         return Trajectory(
             ts=ts,
             x1=zs[:, X1],
@@ -474,8 +474,9 @@ def _quadratic_integrals(model: LinearModel, G, regime):
     return out
 
 
-def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid):
-    """Pair the switching events into contacts (entry, then the exit that follows it)."""
+def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid, r0, z0):
+    """Pair the switching events into contacts (entry, then the exit that follows it). A start
+    inside a contact counts as a contact from t = 0."""
     vrel_m = zm[:, V2] - zm[:, V1]
     vrel_p = zp[:, V2] - zp[:, V1]
     wall_of = jnp.asarray([0, 1, -1])
@@ -483,7 +484,14 @@ def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid):
         ok = valid
         wall = jnp.where(vrel_m > 0, 1, -1)
         return Impacts(te, te, jnp.where(ok, wall, 0), vrel_m, vrel_p, ok)
-    entry = valid & (rfrom == FREE) & ((rto == RIGHT) | (rto == LEFT))
+    # prepend the initial state as a pseudo-event entering regime r0 at t = 0
+    te = jnp.concatenate([jnp.zeros(1), te])
+    vrel_m = jnp.concatenate([jnp.full(1, jnp.nan), vrel_m])
+    vrel_p = jnp.concatenate([(z0[V2] - z0[V1])[None], vrel_p])
+    rto = jnp.concatenate([r0[None], rto])
+    entry_from_free = jnp.concatenate([r0[None] != FREE, valid & (rfrom == FREE)])
+    valid = jnp.concatenate([jnp.ones(1, bool), valid])
+    entry = valid & entry_from_free & ((rto == RIGHT) | (rto == LEFT))
     nxt_valid = jnp.concatenate([valid[1:], jnp.zeros(1, bool)])
     t_end = jnp.where(nxt_valid, jnp.concatenate([te[1:], jnp.full(1, jnp.nan)]), jnp.nan)
     v_after = jnp.where(nxt_valid, jnp.concatenate([vrel_m[1:], jnp.full(1, jnp.nan)]), jnp.nan)

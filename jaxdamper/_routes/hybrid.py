@@ -240,7 +240,9 @@ class Hybrid(AbstractRoute):
         pe = jax.vmap(system.potential)(Y, R)
         energy = EnergyAccount(e_s, ke2, pe, Y[:, 4], Y[:, 5], Y[:, 6])
         valid = out["hit"]
-        impacts = impacts_from_events(restitution, out["t"], out["ym"], out["yp"], out["rfrom"], out["rto"], valid)
+        impacts = impacts_from_events(
+            restitution, out["t"], out["ym"], out["yp"], out["rfrom"], out["rto"], valid, r0, y0
+        )
         int_x1, int_e = y_last[7], y_last[8]
         return Trajectory(
             ts=ts, x1=Y[:, 0], v1=Y[:, 1], x2=Y[:, 2], v2=Y[:, 3], impacts=impacts, energy=energy,

@@ -1,0 +1,111 @@
+"""Every bad input gets a clear error naming the parameter and the allowed range."""
+
+import json
+import math
+import subprocess
+import sys
+
+import jax
+import pytest
+
+import jaxdamper as jd
+from jaxdamper.io import REFERENCE_SCENE, SceneFileError, scene_from_dict
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: jd.SDOF(M=-1.0), r"Argument `M` \(in kg\) must be > 0.0 and finite, but is -1.0"),
+        (lambda: jd.SDOF(M=0.0), r"Argument `M` \(in kg\) must be > 0.0 and finite, but is 0.0"),
+        (lambda: jd.SDOF(M=math.nan), r"Argument `M` \(in kg\) must be > 0.0 and finite, but is nan"),
+        (lambda: jd.SDOF(omega=math.inf), r"Argument `omega` \(in rad/s\) must be > 0.0 and finite"),
+        (lambda: jd.SDOF(zeta=1.0), r"Argument `zeta` must be in \[0.0, 1.0\)"),
+        (lambda: jd.ImpactDamper(mu=0.0, d=0.1), r"Argument `mu` must be > 0.0"),
+        (lambda: jd.ImpactDamper(mu=0.05, d=-0.1), r"Argument `d` \(in m\) must be >= 0.0 and finite"),
+        (lambda: jd.KelvinVoigt(omega1=10.0, zeta1=-0.1), r"Argument `zeta1` must be >= 0.0"),
+        (lambda: jd.KelvinVoigt(omega1=0.0, zeta1=0.1), r"Argument `omega1` \(in rad/s\) must be > 0.0"),
+        (lambda: jd.Restitution(1.5), r"Argument `alpha` must be in \[0.0, 1.0\]"),
+        (lambda: jd.Scene(jd.SDOF(), jd.ImpactDamper(0.05, 0.1), jd.InitialState(), 0.0),
+         r"Argument `t1` \(in s\) must be > 0.0"),
+        (lambda: jd.Exact(n_grid=4), r"Argument `n_grid` must be >= 8"),
+        (lambda: jd.Smooth(eps=0.0), r"Argument `eps` must be > 0"),
+        (lambda: jd.simulate(jd.io.reference_scene(t1=1.0), n_save=1), r"Argument `n_save` must be >= 2"),
+    ],
+)
+def test_bad_values_are_named(make, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        make()
+
+
+def test_traced_bad_value_raises_inside_jit():
+    scene = jd.io.reference_scene(t1=1.0)
+
+    def rms(d):
+        s = jd.Scene(scene.structure, jd.ImpactDamper(scene.damper.mu, d, scene.damper.contact), scene.initial, 1.0)
+        return jd.simulate(s, n_save=2).rms_x1
+
+    with pytest.raises(Exception, match=r"Argument `d` must be >= 0.0"):
+        jax.jit(rms)(-0.1)
+
+
+def test_unsupported_route_names_the_alternative():
+    scene = jd.Scene(jd.SDOF(), jd.ImpactDamper(0.05, 0.1, jd.HuntCrossley(1e6, 0.1)), jd.InitialState(v1=1.0), 1.0)
+    with pytest.raises(NotImplementedError, match=r"exact route needs a piecewise-linear contact law.*Hybrid"):
+        jd.simulate(scene, jd.Exact())
+    with pytest.raises(NotImplementedError, match="restitution rule has none"):
+        jd.simulate(jd.Scene(jd.SDOF(), jd.ImpactDamper(0.05, 0.1, jd.Restitution(0.5)), jd.InitialState(v1=1.0), 1.0),
+                    jd.Smooth(eps=1e-5))
+
+
+def _with(path, value):
+    data = json.loads(json.dumps(REFERENCE_SCENE))
+    obj = data
+    for k in path[:-1]:
+        obj = obj[k]
+    if value is KeyError:
+        del obj[path[-1]]
+    else:
+        obj[path[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        (_with(["damper", "contact", "law"], "coulomb"), r"damper.contact.law: must be one of kelvin-voigt"),
+        (_with(["damper", "mu"], -1), r"damper.mu: must be > 0.0"),
+        (_with(["damper", "d"], KeyError), r"damper.d: missing"),
+        (_with(["damper", "contact", "zeta1"], "high"), r"damper.contact.zeta1: must be a number"),
+        (_with(["structure", "Mass"], 1.0), r"structure.Mass: unknown key"),
+        (_with(["t1"], -5), r"t1: must be > 0.0"),
+        (_with(["structure", "M"], 0), r"structure.M: must be > 0.0"),
+    ],
+)
+def test_scene_file_errors_name_the_key(data, match):
+    with pytest.raises(SceneFileError, match=match):
+        scene_from_dict(data)
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "jaxdamper.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_malformed_file_is_one_line_no_traceback(tmp_path):
+    f = tmp_path / "bad.json"
+    f.write_text('{"structure": ')
+    r = _cli("simulate", str(f), "--json")
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "malformed JSON" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli_simulate_json_contract(tmp_path):
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps(dict(REFERENCE_SCENE, t1=2.0)))
+    r = _cli("simulate", str(f), "--json", "--n-save", "5")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ("t", "x1", "v1", "x2", "v2"):
+        assert len(out[key]) == 5
+    assert out["t"][0] == 0.0 and out["t"][-1] == 2.0
+    assert set(out["impacts"][0]) == {"t_start", "t_end", "wall", "v_rel_before", "v_rel_after"}
+    assert out["rms_x1"] > 0 and abs(out["energy"]["balance_residual"]) < 1e-9
