@@ -11,6 +11,8 @@ _jax.config.update("jax_enable_x64", True)
 from . import analytic as analytic  # noqa: E402
 from . import io as io  # noqa: E402
 from ._contact import (  # noqa: E402
+    chi_for_restitution as chi_for_restitution,
+    hunt_crossley_restitution as hunt_crossley_restitution,
     AbstractContactLaw as AbstractContactLaw,
     Clamped as Clamped,
     HuntCrossley as HuntCrossley,

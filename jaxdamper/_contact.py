@@ -177,3 +177,61 @@ def is_kelvin_voigt_family(law) -> bool:
     if isinstance(law, Clamped):
         return isinstance(law.law, KelvinVoigt)
     return isinstance(law, (KelvinVoigt, Restitution))
+
+
+def hunt_crossley_restitution(chi_v, n=1.5, rtol=1e-11, atol=1e-13):
+    r"""Coefficient of restitution of one Hunt-Crossley contact, computed (not approximated).
+
+    For $m_{eff}\ddot\delta = -K\delta^n(1 + \chi\dot\delta)$ from $\delta = 0$, $\dot\delta = v_{in}$,
+    scaling $\delta$ and $t$ leaves the single parameter $\chi v_{in}$: the restitution
+    $e = -\dot\delta_{out}/v_{in}$ depends on $\chi v_{in}$ and $n$ only (not on $K$, the masses or
+    the speed). This solves the dimensionless problem with diffrax to `rtol`.
+
+    The published closed forms are approximations of this function's inverse; computed here for
+    n = 3/2 (`tests/test_contact.py`): at e = 0.8 the exact chi v is 0.373, Hunt & Crossley
+    (1975) 3(1-e)/2 gives 0.300, Lankarani & Nikravesh (1990) 3(1-e^2)/4 gives 0.270, Flores et
+    al. (2011) 8(1-e)/(5e) gives 0.400; at e = 0.4: exact 2.08, HC 0.90, LN 0.63, Flores 2.40.
+    Flores et al. is the closest below e ~ 0.9; Hunt-Crossley's is closer above (e = 0.95:
+    exact 0.0789, HC 0.075, Flores 0.0842). Use `chi_for_restitution` for the exact inverse.
+    """
+    return _hc_restitution(jnp.asarray(chi_v, dtype=jnp.float64), float(n), rtol, atol)
+
+
+def _hc_field(t, y, args):
+    c, n = args
+    return jnp.stack([y[1], -jnp.maximum(y[0], 0.0) ** n * (1.0 + c * y[1])])
+
+
+def _hc_cond(t, y, args, **kw):
+    return y[0]
+
+
+@eqx.filter_jit
+def _hc_restitution(chi_v, n, rtol, atol):
+    import diffrax
+    import optimistix as optx
+
+    ev = diffrax.Event(_hc_cond, root_finder=optx.Newton(1e-13, 1e-14), direction=False)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_hc_field), diffrax.Tsit5(), 0.0, 1e3, None, jnp.array([1e-300, 1.0]),
+        args=(chi_v, n), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol), event=ev,
+        max_steps=100_000,
+    )
+    return -sol.ys[-1, 1]
+
+
+def chi_for_restitution(e, v_in, n=1.5):
+    """The Hunt-Crossley chi (s/m) that gives restitution `e` at approach speed `v_in` (exact
+    inverse of `hunt_crossley_restitution`, by bisection on chi v_in)."""
+    check_range("e", e, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    check_range("v_in", v_in, lo=0.0, lo_open=True, unit=" m/s")
+    lo, hi = 0.0, 1.0
+    while float(hunt_crossley_restitution(hi, n)) > e:
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if float(hunt_crossley_restitution(mid, n)) > e:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi) / v_in

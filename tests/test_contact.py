@@ -88,3 +88,24 @@ def test_smooth_route_converges_as_eps_shrinks(ref5):
             for e in epss]
     order = np.polyfit(np.log10(epss), np.log10(errs), 1)[0]
     assert order > 1.5, (errs, order)
+
+
+def test_hunt_crossley_restitution_by_simulation_and_published_chi():
+    """The restitution of a Hunt-Crossley contact depends only on chi v_in: a full two-mass
+    simulation on the hybrid route agrees with the dimensionless computation, and of the
+    published chi(e) the computation singles out Flores et al. (2011) below e ~ 0.9."""
+    chi, v_in, mu = 0.4, 1.0, 0.05
+    law = jd.HuntCrossley(K=1e4, chi=chi, n=1.5)
+    scene = jd.Scene(jd.SDOF(1.0, W_STRUCT, 0.0), jd.ImpactDamper(mu, 0.0, law),
+                     jd.InitialState(0.0, 0.0, 0.0, v_in), t1=1.0)
+    imp = jd.simulate(scene, jd.Hybrid(rtol=1e-11, atol=1e-13), n_save=2).impacts.as_list()[0]
+    e_sim = -imp["v_rel_after"] / imp["v_rel_before"]
+    e_dimless = float(jd.hunt_crossley_restitution(chi * v_in))
+    assert abs(e_sim - e_dimless) < 1e-7  # hybrid tolerance 1e-11 through one contact
+    for e in (0.8, 0.6, 0.4):
+        cv = jd.chi_for_restitution(e, 1.0)
+        assert abs(float(jd.hunt_crossley_restitution(cv)) - e) < 1e-9
+        flores = 8 * (1 - e) / (5 * e)
+        hc, ln = 1.5 * (1 - e), 0.75 * (1 - e**2)
+        assert abs(flores - cv) / cv < 0.16
+        assert abs(hc - cv) / cv > 0.19 and abs(ln - cv) / cv > 0.27
