@@ -22,7 +22,7 @@ def default_route(scene: Scene) -> AbstractRoute:
 
 def _checked(scene: Scene) -> Scene:
     """Repeat the construction-time range checks for values that were traced under jit."""
-    st, dm = scene.structure, scene.damper
+    dm = scene.damper
     checks = [
         (lambda s: s.structure.M, "M", dict(lo=0.0, lo_open=True)),
         (lambda s: s.structure.omega, "omega", dict(lo=0.0, lo_open=True)),
@@ -41,7 +41,6 @@ def _checked(scene: Scene) -> Scene:
             checks.append((path, name, dict(lo=0.0, lo_open=lo_open, hi=hi)))
     for path, name, kw in checks:
         scene = eqx.tree_at(path, scene, traced_range(path(scene), name, **kw))
-    del st
     return scene
 
 

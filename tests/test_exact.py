@@ -178,7 +178,6 @@ def test_vmap_over_clearance_matches_loop(ref5):
     ds = jnp.array([0.05, 0.08, 0.12])
 
     def rms(d):
-        scene = jax.tree_util.tree_map(lambda x: x, ref5)
         scene = jd.Scene(ref5.structure, jd.ImpactDamper(ref5.damper.mu, d, ref5.damper.contact),
                          ref5.initial, ref5.t1)
         return jd.simulate(scene, jd.Exact(), n_save=2).rms_x1
