@@ -188,7 +188,7 @@ def hunt_crossley_restitution(chi_v, n=1.5, rtol=1e-11, atol=1e-13):
     the speed). This solves the dimensionless problem with diffrax to `rtol`.
 
     The published closed forms are approximations of this function's inverse; computed here for
-    n = 3/2 (`tests/test_contact.py`): at e = 0.8 the exact chi v is 0.373, Hunt & Crossley
+    n = 3/2 (`experiments/hunt_crossley_chi.py`): at e = 0.8 the exact chi v is 0.373, Hunt & Crossley
     (1975) 3(1-e)/2 gives 0.300, Lankarani & Nikravesh (1990) 3(1-e^2)/4 gives 0.270, Flores et
     al. (2011) 8(1-e)/(5e) gives 0.400; at e = 0.4: exact 2.08, HC 0.90, LN 0.63, Flores 2.40.
     Flores et al. is the closest below e ~ 0.9; Hunt-Crossley's is closer above (e = 0.95:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution
+from ._contact import Clamped, KelvinVoigt, Restitution
 from ._scene import Harmonic, NoForcing, Scene
 
 FREE, RIGHT, LEFT = 0, 1, 2
@@ -62,6 +62,15 @@ class LinearModel(eqx.Module):
 
 def _unit(n, i):
     return jnp.zeros(n).at[i].set(1.0)
+
+
+def restitution_matrix(mu, alpha, n):
+    """The reset of Eqs. 3-4 as an (n, n) map on a state whose entries 1 and 3 are v1 and v2
+    (the exact route's z and the hybrid route's y both are): momentum kept, relative velocity
+    reversed and scaled by alpha."""
+    R = jnp.eye(n)
+    R = R.at[V1, V1].set((1 - mu * alpha) / (1 + mu)).at[V1, V2].set(mu * (1 + alpha) / (1 + mu))
+    return R.at[V2, V1].set((1 + alpha) / (1 + mu)).at[V2, V2].set((mu - alpha) / (1 + mu))
 
 
 def linear_model(scene: Scene) -> LinearModel:
@@ -129,11 +138,7 @@ def linear_model(scene: Scene) -> LinearModel:
     eye = jnp.eye(n)
     if restitution:
         target = jnp.array([[FREE, FREE], [FREE, FREE], [FREE, FREE]])
-        alpha = law.alpha
-        R = eye
-        R = R.at[V1, V1].set((1 - mu * alpha) / (1 + mu)).at[V1, V2].set(mu * (1 + alpha) / (1 + mu))
-        R = R.at[V2, V1].set((1 + alpha) / (1 + mu)).at[V2, V2].set((mu - alpha) / (1 + mu))
-        reset = jnp.broadcast_to(R, (3, 2, n, n))
+        reset = jnp.broadcast_to(restitution_matrix(mu, law.alpha, n), (3, 2, n, n))
     else:
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
         reset = jnp.broadcast_to(eye, (3, 2, n, n))

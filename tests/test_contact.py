@@ -58,8 +58,10 @@ def test_hunt_crossley_hybrid_energy_balance_and_continuity():
     law = jd.HuntCrossley(K=2e6, chi=0.5, n=1.5)
     scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(0.05, 0.08, law),
                      jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=3.0)
-    tr = jd.simulate(scene, n_save=301)  # default route: hybrid
+    tr = jd.simulate(scene, n_save=301)  # default route: hybrid, rtol 1e-8
     assert int(tr.impacts.count) > 3
+    # the account is integrated with the state at rtol 1e-8; over a few contacts its drift stays
+    # within 100 rtol
     assert float(jnp.max(jnp.abs(tr.energy.residual()))) < 1e-6
     with pytest.raises(NotImplementedError, match="piecewise-linear contact law"):
         jd.simulate(scene, jd.Exact())
@@ -73,6 +75,8 @@ def test_clamped_kv_hybrid_matches_exact():
     ex = jd.simulate(scene, jd.Exact(), ts=ts)
     hy = jd.simulate(scene, jd.Hybrid(rtol=1e-11, atol=1e-13), ts=ts)
     assert int(ex.impacts.count) == int(hy.impacts.count) > 5
+    # hybrid at rtol 1e-11 over ~14 switches: 1e-7 leaves 1e4 rtol for error growth through the
+    # switches (the unclamped comparison in test_exact.py gets 1e-8 at rtol 1e-12)
     assert float(jnp.max(jnp.abs(ex.x1 - hy.x1))) < 1e-7 * float(jnp.max(jnp.abs(ex.x1)))
     # the clamped release abandons stored elastic energy, booked as contact dissipation
     assert float(jnp.max(jnp.abs(ex.energy.residual()))) < 1e-9
@@ -107,5 +111,23 @@ def test_hunt_crossley_restitution_by_simulation_and_published_chi():
         assert abs(float(jd.hunt_crossley_restitution(cv)) - e) < 1e-9
         flores = 8 * (1 - e) / (5 * e)
         hc, ln = 1.5 * (1 - e), 0.75 * (1 - e**2)
+        # bounds from the computed table (experiments/hunt_crossley_chi.py): Flores is off by at
+        # most 15% over e in [0.4, 0.8], Hunt-Crossley by at least 20%, Lankarani-Nikravesh 28%
         assert abs(flores - cv) / cv < 0.16
         assert abs(hc - cv) / cv > 0.19 and abs(ln - cv) / cv > 0.27
+
+
+def test_restitution_rule_on_hybrid_matches_exact():
+    """The rigid-wall reset of Eqs. 3-4 on both event routes: same resets at the same times."""
+    scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(0.05, 0.1, jd.Restitution(0.8)),
+                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=3.0)
+    ts = jnp.linspace(0, 3.0, 301)
+    ex = jd.simulate(scene, jd.Exact(), ts=ts)
+    hy = jd.simulate(scene, jd.Hybrid(rtol=1e-12, atol=1e-14), ts=ts)
+    ie, ih = ex.impacts.as_list(), hy.impacts.as_list()
+    assert len(ie) == len(ih) == 12
+    # free flight between resets is smooth; at rtol 1e-12 the event times agree to ~1e-10
+    np.testing.assert_allclose([i["t_start"] for i in ih], [i["t_start"] for i in ie], atol=1e-9)
+    for i in ih:
+        assert abs(i["v_rel_after"] + 0.8 * i["v_rel_before"]) <= 1e-12 * abs(i["v_rel_before"])
+    assert float(jnp.max(jnp.abs(hy.energy.residual()))) < 1e-9

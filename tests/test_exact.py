@@ -23,7 +23,7 @@ def exact5(ref5):
 def _scipy_events(scene, rtol=1e-12, atol=1e-14):
     """An independent reference: scipy DOP853 restarted at every switch (unclamped KV)."""
     st, dm = scene.structure, scene.damper
-    M, w, z = float(st.M), float(st.omega), float(st.zeta)
+    w, z = float(st.omega), float(st.zeta)
     mu, d = float(dm.mu), float(dm.d)
     w1, z1 = float(dm.contact.omega1), float(dm.contact.zeta1)
 

@@ -97,8 +97,7 @@ def _guard_values(model, r, Z):
 def _hermite_min(a, b, da, db, h):
     """Minimum over [0, h] of the cubic Hermite interpolant of (a, da) and (b, db)."""
     # p(s) = a + da s + c2 s^2 + c3 s^3
-    c2 = (3 * (b - a) / h - 2 * da - db) / h
-    c3 = (da + db - 2 * (b - a) / h) / h**2
+    c2, c3 = _hermite_coeffs(a, b, da, db, h)
     disc = c2**2 - 3 * c3 * da
     sq = jnp.sqrt(jnp.maximum(disc, 0.0))
     safe = jnp.where(jnp.abs(c3) > 0, c3, 1.0)
@@ -194,7 +193,6 @@ class Exact(AbstractRoute):
 
     # ------------------------------------------------------------------ search
     def _search(self, model: LinearModel, scene, t1):
-        n = model.n
         K = self.block
         E = self.max_events
         dts = _grid_steps(model, scene, self.n_grid)
@@ -357,10 +355,7 @@ class Exact(AbstractRoute):
 
     # ------------------------------------------------------------------ replay
     def run(self, scene, ts):
-        reason = self.supports(scene)
-        if reason is not None:
-            raise NotImplementedError(reason + "; use route=Hybrid(...).")
-        model = linear_model(scene)
+        model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
         t1 = scene.t1
         r0, T, Gd, Pc, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
         t1 = eqx.error_if(
@@ -481,9 +476,16 @@ def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid, r0, z0):
     vrel_p = zp[:, V2] - zp[:, V1]
     wall_of = jnp.asarray([0, 1, -1])
     if restitution:
-        ok = valid
+        nan = jnp.nan
         wall = jnp.where(vrel_m > 0, 1, -1)
-        return Impacts(te, te, jnp.where(ok, wall, 0), vrel_m, vrel_p, ok)
+        return Impacts(
+            t_start=jnp.where(valid, te, nan),
+            t_end=jnp.where(valid, te, nan),
+            wall=jnp.where(valid, wall, 0),
+            v_rel_before=jnp.where(valid, vrel_m, nan),
+            v_rel_after=jnp.where(valid, vrel_p, nan),
+            valid=valid,
+        )
     # prepend the initial state as a pseudo-event entering regime r0 at t = 0
     te = jnp.concatenate([jnp.zeros(1), te])
     vrel_m = jnp.concatenate([jnp.full(1, jnp.nan), vrel_m])

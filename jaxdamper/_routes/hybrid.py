@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from .._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution
-from .._model import FREE, LEFT, RIGHT
+from .._model import FREE, LEFT, RIGHT, restitution_matrix
 from .._trajectory import EnergyAccount, Trajectory
 from .base import AbstractRoute
 from .exact import impacts_from_events
@@ -158,8 +158,8 @@ class Hybrid(AbstractRoute):
             t1 = eqx.error_if(t1, r0 != FREE, "The initial state penetrates a wall (|x2 - x1| > d/2), "
                               "which the rigid-wall restitution rule cannot start from.")
             r0 = jnp.asarray(FREE)
-        mu = scene.damper.mu
-        alpha = law.alpha if restitution else jnp.zeros(())
+        if restitution:
+            reset = restitution_matrix(scene.damper.mu, law.alpha, y0.shape[0])
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
 
         term = diffrax.ODETerm(system)
@@ -198,10 +198,7 @@ class Hybrid(AbstractRoute):
             # reset
             rn = jnp.where(hit, target[r, g], r)
             if restitution:
-                v1, v2 = y_end[1], y_end[3]
-                v1p = ((1 - mu * alpha) * v1 + mu * (1 + alpha) * v2) / (1 + mu)
-                v2p = ((1 + alpha) * v1 + (mu - alpha) * v2) / (1 + mu)
-                y_plus = y_end.at[1].set(jnp.where(hit, v1p, v1)).at[3].set(jnp.where(hit, v2p, v2))
+                y_plus = jnp.where(hit, reset @ y_end, y_end)
                 rn = jnp.where(hit, FREE, r)
             else:
                 y_plus = y_end

@@ -1,0 +1,44 @@
+"""Error of the smooth route against the exact route as the smoothing width shrinks.
+
+    python experiments/smooth_convergence.py [--out experiments/results]
+
+Reference scene over 5 periods (Kelvin-Voigt, 21 contacts), Smooth(eps, rtol=1e-10, atol=1e-12)
+for eps/d = 1e-2 ... 1e-5. Writes smooth_convergence.json (records: eps_over_d, err_x1 (max over
+the saves, relative to max|x1|), err_rms (relative), fitted order) and prints the table.
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+import jaxdamper as jd
+
+
+def main(out):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    scene = jd.io.reference_scene(t1=5.0)
+    ts = jnp.linspace(0.0, 5.0, 501)
+    ex = jd.simulate(scene, jd.Exact(), ts=ts)
+    d = float(scene.damper.d)
+    scale = float(jnp.max(jnp.abs(ex.x1)))
+    rows = []
+    for r in (1e-2, 1e-3, 1e-4, 1e-5):
+        sm = jd.simulate(scene, jd.Smooth(eps=r * d, rtol=1e-10, atol=1e-12), ts=ts)
+        rows.append(dict(eps_over_d=r, err_x1=float(jnp.max(jnp.abs(sm.x1 - ex.x1))) / scale,
+                         err_rms=abs(float(sm.rms_x1 - ex.rms_x1)) / float(ex.rms_x1)))
+    order = float(np.polyfit(np.log10([r["eps_over_d"] for r in rows[1:]]),
+                             np.log10([r["err_x1"] for r in rows[1:]]), 1)[0])
+    (out / "smooth_convergence.json").write_text(json.dumps({"rows": rows, "order_x1": order}, indent=1))
+    for r in rows:
+        print(f"eps/d = {r['eps_over_d']:.0e}: err x1 {r['err_x1']:.2e}, err rms {r['err_rms']:.2e}")
+    print(f"fitted order (eps/d <= 1e-3): {order:.2f}")
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser()
+    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    main(p.parse_args().out)
