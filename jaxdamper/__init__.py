@@ -39,6 +39,23 @@ from ._trajectory import (  # noqa: E402
     Impacts as Impacts,
     Trajectory as Trajectory,
 )
-from ._metrics import decay_rate as decay_rate, normalised_energy as normalised_energy, rms as rms  # noqa: E402
+from ._metrics import (  # noqa: E402
+    OBJECTIVES as OBJECTIVES,
+    decay_rate as decay_rate,
+    energy_integral as energy_integral,
+    final_energy as final_energy,
+    normalised_energy as normalised_energy,
+    rms as rms,
+    slow_mode as slow_mode,
+)
+from ._optimise import (  # noqa: E402
+    PARAMETERS as PARAMETERS,
+    OptimiseResult as OptimiseResult,
+    get_params as get_params,
+    objective_fn as objective_fn,
+    optimise as optimise,
+    sensitivity as sensitivity,
+    set_params as set_params,
+)
 
 __version__ = "0.1.0"

@@ -87,7 +87,8 @@ class Trajectory(eqx.Module):
     r"""Saved states at `ts`, the impacts and the energy account.
 
     `rms_x1` and `energy_integral` are exact integrals over [0, t1] on the exact route (and
-    quadratures of the ODE on the others), not sample averages.
+    quadratures of the ODE on the others), not sample averages. `int_energy_ts` is the running
+    integral of the structural energy, $\int_0^t E\,dt$, at the save times.
     """
 
     ts: jnp.ndarray
@@ -101,6 +102,7 @@ class Trajectory(eqx.Module):
     int_energy: jnp.ndarray
     t1: jnp.ndarray
     n_events: jnp.ndarray
+    int_energy_ts: jnp.ndarray
 
     @property
     def y(self):

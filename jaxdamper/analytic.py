@@ -135,6 +135,27 @@ def x20_opt_leading(mu, zeta1, v0, omega_a=1.0):
     return x20_opt_eq23(mu, zeta1, v0, omega_a)
 
 
+def x20_cancel_slow_exact(mu, zeta1, v0=1.0, omega=1.0, omega1=1.0, zeta=0.0):
+    """Exact reference for Eqs. 21-23 (not a closed form): the y0 that minimises the amplitude
+    of the slowest-decaying eigenmode of the linear system of Eqs. 5-6 for x1(0) = 0,
+    v1(0) = v2(0) = v0, from its numerical left eigenvectors. It is what the late-time energy
+    (the `slow-mode` objective) is minimised by as the horizon grows."""
+    w, w1 = omega, omega1
+    A = np.array([
+        [0, 1, 0, 0],
+        [-(w**2) - mu * w1**2, -2 * zeta * w - 2 * mu * zeta1 * w1, mu * w1**2, 2 * mu * zeta1 * w1],
+        [0, 0, 0, 1],
+        [w1**2, 2 * zeta1 * w1, -(w1**2), -2 * zeta1 * w1],
+    ])
+    lam, V = np.linalg.eig(A)
+    left = np.linalg.inv(V)[np.argmax(lam.real)]  # (x1, v1, x2, v2) weights of the slowest mode
+    # x2(0) = x1(0) + y0 = y0, so the (complex) modal coefficient is c = a + b y0; a real y0
+    # cannot zero it in general, and the late-time energy ~ |c|^2 is least at
+    # y0 = -Re(a conj(b)) / |b|^2
+    a, b = (left[1] + left[3]) * v0, left[2]
+    return float(-np.real(a * np.conj(b)) / abs(b) ** 2)
+
+
 # ----------------------------------------------------------------------------- Eqs. 3-4
 def restitution_reset(v1, v2, mu, alpha):
     """Velocities after an instantaneous impact, Eq. 3 (momentum kept, Eq. 4 restitution)."""

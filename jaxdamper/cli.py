@@ -1,4 +1,4 @@
-"""Command line: `jaxdamper simulate | reproduce` (more commands arrive with their issues)."""
+"""Command line: `jaxdamper simulate | optimise | sensitivity | reproduce` (more arrive with their issues)."""
 
 from __future__ import annotations
 
@@ -74,6 +74,84 @@ def cmd_simulate(args):
     return 0
 
 
+def _names(text, flag):
+    from ._optimise import PARAMETERS
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in PARAMETERS]
+    if not names or bad:
+        raise ValueError(f"{flag}: unknown parameter {bad[0] if bad else '(none)'}; known: {', '.join(PARAMETERS)}")
+    return names
+
+
+def cmd_sensitivity(args):
+    import jaxdamper as jd
+
+    from . import _optimise as O
+
+    scene = jd.io.load_scene(args.scene)
+    names = _names(args.wrt, "--wrt")
+    if args.metric not in O.OBJECTIVES:
+        raise ValueError(f"--metric: must be one of {', '.join(O.OBJECTIVES)}, but is {args.metric}")
+    route = _routes(args.method, scene, args.eps, args.rtol, args.atol)
+    value, grad = O.sensitivity(scene, names, args.metric, route)
+    out = {"metric": args.metric, "value": float(value), "gradient": {k: float(v) for k, v in grad.items()},
+           "at": {k: float(v) for k, v in O.get_params(scene, names).items()}}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{args.metric} = {out['value']:.6g}")
+        for k, v in out["gradient"].items():
+            print(f"  d/d{k} = {v:.6g}")
+    return 0
+
+
+def _parse_bounds(text):
+    bounds = {}
+    for item in filter(None, (t.strip() for t in (text or "").split(","))):
+        try:
+            name, lo, hi = item.split(":")
+            bounds[name] = (float(lo) if lo else None, float(hi) if hi else None)
+        except ValueError as err:
+            raise ValueError(f"--bounds: each item must be name:lo:hi (either side may be empty), not {item!r}") from err
+    return bounds
+
+
+def cmd_optimise(args):
+    import optax
+
+    import jaxdamper as jd
+
+    from . import _optimise as O
+
+    scene = jd.io.load_scene(args.scene)
+    names = _names(args.params, "--params")
+    if args.objective not in O.OBJECTIVES:
+        raise ValueError(f"--objective: must be one of {', '.join(O.OBJECTIVES)}, but is {args.objective}")
+    bounds = {"zeta1": (0.0, None), "d": (0.0, None), "mu": (0.0, None), "omega1": (0.0, None),
+              "alpha": (0.0, 1.0)}
+    bounds = {k: v for k, v in bounds.items() if k in names}
+    bounds.update(_parse_bounds(args.bounds))
+    route = _routes(args.method, scene, args.eps, args.rtol, args.atol)
+    fn = O.objective_fn(scene, args.objective, route)
+    opt = optax.adam(args.lr) if args.optimiser == "adam" else optax.lbfgs()
+    progress = None
+    if not args.json and not args.quiet:
+        progress = lambda k, v: print(f"  step {k:4d}  {args.objective} = {v:.8g}", file=sys.stderr)  # noqa: E731
+    res = O.optimise(fn, O.get_params(scene, names), optimiser=opt, bounds=bounds, max_steps=args.steps,
+                     progress=progress)
+    out = {"objective": args.objective, "optimum": res.optimum, "objective_start": res.value_start,
+           "objective_end": res.value_end, "steps": res.steps, "converged": res.converged,
+           "reason": res.reason, "history": res.history}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{args.objective}: {res.value_start:.6g} -> {res.value_end:.6g} in {res.steps} steps ({res.reason})")
+        for k, v in res.optimum.items():
+            print(f"  {k} = {v:.8g}")
+    return 0
+
+
 def cmd_reproduce(args):
     """The main job: simulate the reference scene and write its figures and a JSON summary."""
     import jaxdamper as jd
@@ -113,6 +191,31 @@ def build_parser():
     s.add_argument("--atol", type=float, default=1e-10, help="hybrid/smooth absolute tolerance")
     s.add_argument("--eps", type=float, default=None, help="smooth route width in m (default 1e-4 d)")
     s.set_defaults(func=cmd_simulate)
+    def numerics(q):
+        q.add_argument("--method", choices=["exact", "hybrid", "smooth"], default=None,
+                       help="route (default: the cheapest exact one for the scene)")
+        q.add_argument("--rtol", type=float, default=1e-8, help="hybrid/smooth relative tolerance")
+        q.add_argument("--atol", type=float, default=1e-10, help="hybrid/smooth absolute tolerance")
+        q.add_argument("--eps", type=float, default=None, help="smooth route width in m (default 1e-4 d)")
+        q.add_argument("--json", action="store_true", help="print one JSON object")
+
+    o = sub.add_parser("optimise", help="gradient-based optimisation of scene parameters (optax)")
+    o.add_argument("scene", help="scene file (JSON)")
+    o.add_argument("--params", required=True, help="comma-separated names, e.g. zeta1,x20,d")
+    o.add_argument("--objective", default="rms", help="rms | energy-integral | final-energy | slow-mode")
+    o.add_argument("--optimiser", choices=["lbfgs", "adam"], default="lbfgs")
+    o.add_argument("--lr", type=float, default=1e-2, help="Adam learning rate")
+    o.add_argument("--steps", type=int, default=50, help="maximum optimiser steps")
+    o.add_argument("--bounds", default="", help="name:lo:hi,... (zeta1, d, mu, omega1 >= 0 by default)")
+    o.add_argument("--quiet", action="store_true", help="no progress lines")
+    numerics(o)
+    o.set_defaults(func=cmd_optimise)
+    g = sub.add_parser("sensitivity", help="gradient of a metric with respect to scene parameters")
+    g.add_argument("scene", help="scene file (JSON)")
+    g.add_argument("--wrt", required=True, help="comma-separated names, e.g. zeta1,x20,d")
+    g.add_argument("--metric", default="rms", help="rms | energy-integral | final-energy | slow-mode")
+    numerics(g)
+    g.set_defaults(func=cmd_sensitivity)
     r = sub.add_parser("reproduce", help="the main job: reference scene figures and summary")
     r.add_argument("--out", default="jaxdamper-out", help="output folder")
     r.add_argument("--quick", action="store_true", help="a shorter horizon")

@@ -357,7 +357,15 @@ class Exact(AbstractRoute):
     def run(self, scene, ts):
         model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
         t1 = scene.t1
-        r0, T, Gd, Pc, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
+        if _is_linear(scene):
+            # d = 0 with the unclamped law: both contact regimes are the same linear system
+            # (Eqs. 5-6), so the whole horizon is one matrix exponential and there is no switch
+            E = self.max_events
+            r0, n_ev, overflow = jnp.asarray(RIGHT), jnp.asarray(0), jnp.asarray(False)
+            T = jnp.full((E,), jnp.inf)
+            Gd = Pc = jnp.zeros((E,), dtype=jnp.int64)
+        else:
+            r0, T, Gd, Pc, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
         t1 = eqx.error_if(
             t1,
             overflow,
@@ -452,7 +460,20 @@ class Exact(AbstractRoute):
             int_energy=total["energy"],
             t1=t1,
             n_events=n_ev,
+            int_energy_ts=cum["energy"],
         )
+
+
+def _is_linear(scene) -> bool:
+    """True when the clearance is a concrete zero and the law is the unclamped Kelvin-Voigt
+    spring-dashpot: then the scene is exactly the linear system of Eqs. 5-6. A traced d (being
+    differentiated) keeps the switching machinery, which is exact there too."""
+    from .._contact import KelvinVoigt
+
+    d = scene.damper.d
+    if isinstance(d, jax.core.Tracer) or not isinstance(scene.damper.contact, KelvinVoigt):
+        return False
+    return float(d) == 0.0
 
 
 def _quadratic_integrals(model: LinearModel, G, regime):

@@ -243,7 +243,7 @@ class Hybrid(AbstractRoute):
         int_x1, int_e = y_last[7], y_last[8]
         return Trajectory(
             ts=ts, x1=Y[:, 0], v1=Y[:, 1], x2=Y[:, 2], v2=Y[:, 3], impacts=impacts, energy=energy,
-            int_x1_sq=int_x1, int_energy=int_e, t1=t1, n_events=jnp.sum(valid),
+            int_x1_sq=int_x1, int_energy=int_e, t1=t1, n_events=jnp.sum(valid), int_energy_ts=Y[:, 8],
         )
 
 

@@ -108,4 +108,5 @@ class Smooth(AbstractRoute):
         return Trajectory(
             ts=ts, x1=Y[:, 0], v1=Y[:, 1], x2=Y[:, 2], v2=Y[:, 3], impacts=impacts, energy=energy,
             int_x1_sq=y_end[7], int_energy=y_end[8], t1=t1, n_events=jnp.zeros((), int),
+            int_energy_ts=Y[:, 8],
         )

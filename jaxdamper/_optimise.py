@@ -1,0 +1,223 @@
+"""Gradients and gradient-based design on optax: parameters by name, objectives, bounds.
+
+Parameters are named in the paper's notation and live in the `Scene`; `set_params` writes
+values into a scene with `eqx.tree_at`, so the same scene object is what is differentiated.
+
+    zeta1, omega1   contact damping ratio and frequency (Kelvin-Voigt, clamped or not)
+    alpha           restitution coefficient (Restitution)
+    mu, d           mass ratio, clearance
+    zeta            structural damping ratio
+    x10, v10, x20, v20   initial state (x20 is the paper's y0 when x10 = 0)
+    F               harmonic forcing amplitude
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+
+from ._contact import Clamped
+from ._metrics import OBJECTIVES
+from ._simulate import simulate
+
+
+def _contact(s):
+    law = s.damper.contact
+    return law.law if isinstance(law, Clamped) else law
+
+
+PARAMETERS: dict[str, Callable] = {
+    "zeta1": lambda s: _contact(s).zeta1,
+    "omega1": lambda s: _contact(s).omega1,
+    "alpha": lambda s: _contact(s).alpha,
+    "mu": lambda s: s.damper.mu,
+    "d": lambda s: s.damper.d,
+    "zeta": lambda s: s.structure.zeta,
+    "x10": lambda s: s.initial.x1,
+    "v10": lambda s: s.initial.v1,
+    "x20": lambda s: s.initial.x2,
+    "v20": lambda s: s.initial.v2,
+    "F": lambda s: s.forcing.F,
+}
+
+
+def _path(name):
+    if name not in PARAMETERS:
+        raise ValueError(f"Unknown parameter `{name}`; known: {', '.join(PARAMETERS)}.")
+    return PARAMETERS[name]
+
+
+def get_params(scene, names) -> dict:
+    """The named parameters of a scene, as a dict of scalar arrays."""
+    out = {}
+    for n in names:
+        try:
+            out[n] = _path(n)(scene)
+        except AttributeError as err:
+            raise ValueError(f"Parameter `{n}` does not exist in this scene ({err}).") from err
+    return out
+
+
+def set_params(scene, values: dict):
+    """A copy of `scene` with the named parameters replaced (traceable; no range checks here,
+    `simulate` repeats them under jit)."""
+    for n, v in values.items():
+        path = _path(n)
+        scene = eqx.tree_at(path, scene, jnp.asarray(v, dtype=jnp.float64))
+    return scene
+
+
+def objective_fn(scene, objective="rms", route=None, names=None):
+    """`f(params: dict) -> scalar`: the objective of the scene with the named parameters set.
+
+    `objective` is a name in `OBJECTIVES` (rms, energy-integral, final-energy, slow-mode) or a
+    function of a `Trajectory`. The trajectory is saved at 0, t1/2, t1 (all the named
+    objectives need), and integrals are exact on the exact route."""
+    metric = OBJECTIVES[objective] if isinstance(objective, str) else objective
+    if isinstance(objective, str) and objective not in OBJECTIVES:
+        raise ValueError(f"Unknown objective `{objective}`; known: {', '.join(OBJECTIVES)}.")
+
+    def f(params):
+        sc = set_params(scene, params)
+        return metric(simulate(sc, route, n_save=3))
+
+    return f
+
+
+def sensitivity(scene, wrt, metric="rms", route=None):
+    """Value and gradient of a metric with respect to the named parameters (reverse mode,
+    switching times included). Returns (value, {name: derivative})."""
+    f = objective_fn(scene, metric, route)
+    p0 = get_params(scene, wrt)
+    value, grad = eqx.filter_jit(jax.value_and_grad(f))(p0)
+    return value, grad
+
+
+# ---------------------------------------------------------------- bounds by reparametrisation
+def _to_unconstrained(p, lo, hi):
+    if lo is not None and hi is not None:
+        r = (p - lo) / (hi - lo)
+        return jnp.log(r) - jnp.log1p(-r)
+    if lo is not None:
+        return p - lo + jnp.log(-jnp.expm1(-(p - lo)))  # inverse softplus
+    if hi is not None:
+        return -(hi - p + jnp.log(-jnp.expm1(-(hi - p))))
+    return p
+
+
+def _to_constrained(u, lo, hi):
+    if lo is not None and hi is not None:
+        return lo + (hi - lo) * jax.nn.sigmoid(u)
+    if lo is not None:
+        return lo + jax.nn.softplus(u)
+    if hi is not None:
+        return hi - jax.nn.softplus(-u)
+    return u
+
+
+@dataclasses.dataclass
+class OptimiseResult:
+    """What `optimise` returns: the optimum by name, the objective at start and end, the number
+    of steps, why it stopped, and the history (one dict per step: step, value, params)."""
+
+    optimum: dict
+    value_start: float
+    value_end: float
+    steps: int
+    converged: bool
+    reason: str
+    history: list
+
+
+def optimise(
+    fn,
+    params: dict,
+    *,
+    optimiser: optax.GradientTransformationExtraArgs | None = None,
+    bounds: dict | None = None,
+    max_steps: int = 100,
+    gtol: float = 1e-12,
+    xtol: float = 1e-11,
+    ftol: float = 0.0,
+    progress: Callable | None = None,
+) -> OptimiseResult:
+    """Minimise `fn(params)` over a dict of scalar parameters with an optax optimiser.
+
+    **Arguments:**
+    - `fn`: objective, a differentiable function of the dict (e.g. from `objective_fn`).
+    - `params`: starting values.
+    - `optimiser`: any optax transformation (default `optax.lbfgs()`, which line-searches and
+      suits these smooth low-dimensional problems; `optax.adam(lr)` works too).
+    - `bounds`: `{name: (lo, hi)}` with `None` for an open side; enforced by reparametrisation
+      (sigmoid for two sides, softplus for one), so the optimiser never leaves them.
+    - `max_steps`, `gtol` (gradient norm in the unconstrained variables), `xtol` (step length
+      relative to the variables), `ftol` (relative change of the objective; off by default, as
+      objectives whose minimum is near zero change by large fractions to the end): the
+      stopping rule.
+    - `progress`: called as `progress(step, value)` after each step (the CLI shows it; the core
+      never prints).
+    """
+    bounds = bounds or {}
+    names = list(params)
+    lims = {n: bounds.get(n, (None, None)) for n in names}
+    for n, (lo, hi) in lims.items():
+        v = float(params[n])
+        if (lo is not None and not v > lo) or (hi is not None and not v < hi):
+            raise ValueError(f"Start value of `{n}` ({v}) must lie strictly inside its bounds {lims[n]}.")
+    u0 = {n: _to_unconstrained(jnp.asarray(params[n], jnp.float64), *lims[n]) for n in names}
+
+    def f_u(u):
+        return fn({n: _to_constrained(u[n], *lims[n]) for n in names})
+
+    opt = optax.lbfgs() if optimiser is None else optimiser
+    value_and_grad = optax.value_and_grad_from_state(f_u)
+
+    @eqx.filter_jit
+    def step(u, state):
+        value, grad = value_and_grad(u, state=state)
+        updates, state = opt.update(grad, state, u, value=value, grad=grad, value_fn=f_u)
+        u = optax.apply_updates(u, updates)
+        gnorm = optax.tree.norm(grad)
+        return u, state, value, gnorm
+
+    u, state = u0, opt.init(u0)
+    history = []
+    start = None
+    reason, converged = f"max_steps={max_steps} reached", False
+    prev = None
+    for k in range(max_steps):
+        u_new, state, value, gnorm = step(u, state)
+        value = float(value)
+        if not math.isfinite(value):
+            raise FloatingPointError(
+                f"The objective is {value} at step {k} (parameters "
+                f"{ {n: float(_to_constrained(u[n], *lims[n])) for n in names} }); tighten bounds or "
+                "shorten the horizon."
+            )
+        if start is None:
+            start = value
+        history.append({"step": k, "value": value,
+                        "params": {n: float(_to_constrained(u[n], *lims[n])) for n in names}})
+        if progress is not None:
+            progress(k, value)
+        du = optax.tree.norm(jax.tree.map(lambda a, b: a - b, u_new, u))
+        scale = optax.tree.norm(u)
+        u = u_new
+        if float(gnorm) <= gtol:
+            reason, converged = f"gradient norm {float(gnorm):.1e} <= gtol={gtol}", True
+            break
+        if float(du) <= xtol * (float(scale) + xtol):
+            reason, converged = f"step {float(du):.1e} <= xtol (relative)", True
+            break
+        if ftol > 0 and prev is not None and abs(prev - value) <= ftol * abs(value):
+            reason, converged = f"relative change <= ftol={ftol}", True
+            break
+        prev = value
+    optimum = {n: float(_to_constrained(u[n], *lims[n])) for n in names}
+    return OptimiseResult(optimum, start, float(fn(optimum)), len(history), converged, reason, history)

@@ -1,0 +1,159 @@
+"""Gradients through impacts: finite differences, across adjoints and routes, under vmap, and
+against closed-form derivatives; the naive-AD failure they avoid; the optimisation layer."""
+
+import math
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdamper as jd
+from jaxdamper import analytic
+
+NAMES = ["zeta1", "x20", "d", "mu", "omega1", "v10"]
+
+
+@pytest.fixture(scope="module")
+def ref1():
+    """The reference scene over one period (4 contacts)."""
+    return jd.io.reference_scene(t1=1.0)
+
+
+@pytest.fixture(scope="module")
+def exact_grad(ref1):
+    value, grad = jd.sensitivity(ref1, NAMES, "rms", jd.Exact())
+    return float(value), {k: float(v) for k, v in grad.items()}
+
+
+def test_exact_gradient_matches_finite_differences(ref1, exact_grad):
+    """Relative error <= 1e-6 against a 4th-order 5-point stencil, h = 1e-4 |p|: truncation
+    ~h^4 and the exact route's value noise (~1e-12 relative, from the block exponentials) / h
+    are both below 1e-7 here. Over 5 periods the same comparison gives 1e-6..1e-5 for x20 and
+    d, with the stencil converged in h: see the README's note on long horizons."""
+    f = jax.jit(jd.objective_fn(ref1, "rms", jd.Exact()))
+    p0 = {k: float(v) for k, v in jd.get_params(ref1, NAMES).items()}
+    for name in NAMES:
+        h = 1e-4 * abs(p0[name]) if p0[name] != 0 else 1e-6
+
+        def F(k, name=name, h=h):
+            return float(f({**p0, name: p0[name] + k * h}))
+
+        fd = (-F(2) + 8 * F(1) - 8 * F(-1) + F(-2)) / (12 * h)
+        # floor for derivatives near zero (omega1 here, ~1e-7): value noise 1e-12 |f| over h
+        floor = 1e-12 * abs(exact_grad[0]) / h
+        assert abs(exact_grad[1][name] - fd) <= 1e-6 * abs(fd) + floor, (name, exact_grad[1][name], fd)
+
+
+def test_hybrid_reverse_forward_and_exact_agree(ref1, exact_grad):
+    """Hybrid gradients, reverse mode (recursive checkpointing) and forward mode, against the
+    exact route's. At rtol 1e-11 the hybrid gradient is within 1e-5 of the exact one (it
+    converges slowly, ~rtol^0.35, limited by the event location); reverse and forward mode
+    differentiate the same discretisation and agree to 1e-8."""
+    names = ["zeta1", "x20", "d"]
+    p0 = jd.get_params(ref1, names)
+    rev = jax.grad(jd.objective_fn(ref1, "rms", jd.Hybrid(rtol=1e-11, atol=1e-13)))(p0)
+    fwd = jax.jacfwd(jd.objective_fn(ref1, "rms", jd.Hybrid(rtol=1e-11, atol=1e-13, adjoint=diffrax.ForwardMode())))(p0)
+    for n in names:
+        ref = exact_grad[1][n]
+        assert abs(float(rev[n]) - ref) <= 1e-5 * abs(ref), (n, float(rev[n]), ref)
+        assert abs(float(fwd[n]) - float(rev[n])) <= 1e-8 * abs(ref), (n, float(fwd[n]), float(rev[n]))
+
+
+def test_gradient_under_vmap_matches_loop(ref1):
+    g = jax.grad(lambda d: jd.objective_fn(ref1, "rms", jd.Exact())({"d": d}))
+    ds = jnp.array([0.04, 0.08, 0.16])
+    batched = jax.vmap(g)(ds)
+    # batched and single XLA kernels round differently (~1e-16 per op); through four contacts
+    # the gradients measured 6e-10 apart
+    np.testing.assert_allclose(np.asarray(batched), [float(g(d)) for d in ds], rtol=1e-8)
+
+
+def test_restitution_derivative_matches_eq27():
+    """d alpha / d beta by AD through one clamped impact (the release time moves with zeta1)
+    against the closed-form derivative of Eq. 27; Eq. 24's neglect of the structure costs
+    O((omega/omega_n)^2) = 1e-10."""
+    mu = 0.05
+
+    def alpha_of(beta):
+        law = jd.Clamped(jd.KelvinVoigt(1.0, beta / jnp.sqrt(1 + mu)))
+        scene = jd.Scene(jd.SDOF(1.0, 1e-5, 0.0), jd.ImpactDamper(mu, 0.0, law),
+                         jd.InitialState(0.0, 0.0, 0.0, 1.0), t1=4.0)
+        imp = jd.simulate(scene, jd.Exact(max_events=4), n_save=2).impacts
+        return -imp.v_rel_after[0] / imp.v_rel_before[0]
+
+    for beta in (0.3, 0.8, 2.0):
+        g = float(jax.grad(alpha_of)(beta))
+        assert abs(g - analytic.dalpha_dbeta_eq27(beta)) < 1e-8, (beta, g)
+
+
+def test_naive_autodiff_through_a_where_contact_is_wrong(ref5):
+    """One diffrax solve with the contact written as jnp.where(delta > 0, k1 delta + c1 delta', 0):
+    the dashpot force jumps at onset, and AD through the solve misses how the onset moves with d.
+    Its d-gradient disagrees with finite differences of the same model by 3.4%, while the exact
+    route's gradient agrees with its own differences to 1.7e-5."""
+    st, dm = ref5.structure, ref5.damper
+    w, z, mu = st.omega, st.zeta, dm.mu
+    w1, z1 = dm.contact.omega1, dm.contact.zeta1
+    t1 = 5.0
+
+    def rms(d):
+        def f(t, y, args):
+            x1, v1, x2, v2, q = y
+            fc = 0.0
+            for s in (1.0, -1.0):
+                delta = s * (x2 - x1) - d / 2
+                fc = fc + s * jnp.where(delta > 0, w1**2 * delta + 2 * z1 * w1 * s * (v2 - v1), 0.0)
+            return jnp.stack([v1, -(w**2) * x1 - 2 * z * w * v1 + mu * fc, v2, -fc, x1**2])
+
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(f), diffrax.Tsit5(), 0.0, t1, None,
+                                  jnp.array([0.0, 1.0, 0.0, 1.0, 0.0]),
+                                  stepsize_controller=diffrax.PIDController(rtol=1e-9, atol=1e-11),
+                                  max_steps=100_000)
+        return jnp.sqrt(sol.ys[-1, 4] / t1)
+
+    d0 = float(dm.d)
+    naive = float(jax.jit(jax.grad(rms))(d0))
+    h = 1e-5 * d0
+    rj = jax.jit(rms)
+    fd = (float(rj(d0 + h)) - float(rj(d0 - h))) / (2 * h)
+    # measured: naive 0.1233 against its own finite differences 0.1277 (3.4%)
+    assert abs(naive - fd) > 2e-2 * abs(fd), (naive, fd)
+    # the exact route over the same 5 periods against its own 5-point differences (h = 1e-4 d):
+    # measured 1.7e-5, the long-horizon level discussed in the README
+    _, g = jd.sensitivity(ref5, ["d"], "rms", jd.Exact())
+    fe = jax.jit(jd.objective_fn(ref5, "rms", jd.Exact()))
+    he = 1e-4 * d0
+    F = [float(fe({"d": d0 + k * he})) for k in (-2, -1, 1, 2)]
+    fd_exact = (F[0] - 8 * F[1] + 8 * F[2] - F[3]) / (12 * he)
+    assert abs(float(g["d"]) - fd_exact) < 1e-4 * abs(fd_exact), (float(g["d"]), fd_exact)
+
+
+def test_optimise_recovers_exact_slow_mode_cancellation():
+    """Linear tuned model (d = 0), zeta1 = 3 sqrt(mu), mu = 0.01, omega = 1: L-BFGS on the
+    slow-mode objective finds the y0 that minimises the exact slowest mode's amplitude. The
+    window [200, 400] leaves the fast mode e^-57 below the slow one; what remains is the
+    window's oscillating cos(2 omega t) term, which shifts the minimiser by 1.5e-6 relative
+    (measured; it falls as the window grows), so the tolerance is 1e-5."""
+    mu, z1 = 0.01, 0.3
+    scene = jd.Scene(jd.SDOF(1.0, 1.0, 0.0), jd.ImpactDamper(mu, 0.0, jd.KelvinVoigt(1.0, z1)),
+                     jd.InitialState(0.0, 1.0, -50.0, 1.0), t1=400.0)
+    res = jd.optimise(jd.objective_fn(scene, "slow-mode"), {"x20": -50.0}, max_steps=20)
+    ref = analytic.x20_cancel_slow_exact(mu, z1)
+    assert res.converged
+    assert abs(res.optimum["x20"] - ref) <= 1e-5 * abs(ref), (res.optimum, ref)
+    # and Eq. 23 sits 1.05% away, the gap the study in experiments/closed_form_optima.py tabulates
+    assert 0.009 < abs(analytic.x20_opt_eq23(mu, z1, 1.0) - ref) / abs(ref) < 0.012
+
+
+def test_bounds_keep_parameters_inside():
+    res = jd.optimise(lambda p: (p["a"] - 3.0) ** 2, {"a": 0.5}, bounds={"a": (0.0, 1.0)}, max_steps=30)
+    assert 0.0 < res.optimum["a"] < 1.0 and res.optimum["a"] > 0.99
+    with pytest.raises(ValueError, match="must lie strictly inside its bounds"):
+        jd.optimise(lambda p: p["a"] ** 2, {"a": 2.0}, bounds={"a": (0.0, 1.0)})
+
+
+def test_unknown_parameter_is_named():
+    with pytest.raises(ValueError, match="Unknown parameter `gap`"):
+        jd.get_params(jd.io.reference_scene(t1=1.0), ["gap"])
