@@ -40,16 +40,19 @@ from ._trajectory import (  # noqa: E402
     Trajectory as Trajectory,
 )
 from ._metrics import (  # noqa: E402
-    OBJECTIVES as OBJECTIVES,
     decay_rate as decay_rate,
     energy_integral as energy_integral,
     final_energy as final_energy,
     normalised_energy as normalised_energy,
     rms as rms,
-    slow_mode as slow_mode,
 )
 from ._optimise import (  # noqa: E402
+    OBJECTIVES as OBJECTIVES,
     PARAMETERS as PARAMETERS,
+    GradientCheck as GradientCheck,
+    check_gradient as check_gradient,
+    ensemble_objective as ensemble_objective,
+    late_energy as late_energy,
     OptimiseResult as OptimiseResult,
     get_params as get_params,
     objective_fn as objective_fn,

@@ -38,23 +38,10 @@ def final_energy(traj: Trajectory):
     return e[-1] / e[0]
 
 
-def slow_mode(traj: Trajectory):
-    r"""Mean of $E/E_0$ over the last half of the horizon, $\frac{2}{t_1}\int_{t_1/2}^{t_1} E/E_0\,dt$,
-    from the save time nearest $t_1/2$ (exact with saves at 0, t1/2, t1, as the objectives use).
-
-    Late in a free decay the slowest-decaying mode dominates the response, so this is the
-    objective that the paper's optima (Eqs. 21-23, which cancel the slow mode or minimise the
-    common envelope) minimise at leading order; it does not reward fast early decay.
-    """
-    t = traj.ts
-    k = jnp.argmin(jnp.abs(t - 0.5 * t[-1]))
-    ie = traj.int_energy_ts
-    return (ie[-1] - ie[k]) / (t[-1] - t[k]) / traj.energy.structural[0]
-
-
 OBJECTIVES = {
     "rms": rms,
     "energy-integral": energy_integral,
     "final-energy": final_energy,
-    "slow-mode": slow_mode,
 }
+# "slow-mode" is a scene-level objective (it restarts the simulation): see
+# `jaxdamper.objective_fn` and `jaxdamper.late_energy`.

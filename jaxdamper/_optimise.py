@@ -23,7 +23,8 @@ import jax.numpy as jnp
 import optax
 
 from ._contact import Clamped
-from ._metrics import OBJECTIVES
+from ._metrics import OBJECTIVES as _TRAJECTORY_OBJECTIVES
+from ._scene import Harmonic, InitialState, Scene
 from ._simulate import simulate
 
 
@@ -73,19 +74,45 @@ def set_params(scene, values: dict):
     return scene
 
 
+def late_energy(scene, route=None):
+    r"""The `slow-mode` objective: mean of $E/E_0$ over the last half of the horizon,
+    $\frac{2}{t_1}\int_{t_1/2}^{t_1} E\,dt / E_0$.
+
+    Late in a free decay the slowest-decaying mode dominates, so this is what the paper's
+    optima (Eqs. 22-23, which cancel the slow mode) minimise at leading order. The window is
+    integrated by restarting the simulation from the state at $t_1/2$ (harmonic forcing keeps
+    its phase), not as a difference of running integrals from 0, which would cancel
+    catastrophically once the late energy falls below ~1e-16 of the early energy. The restart
+    costs a second simulation and loses any contact in progress at t1/2 only in its booking,
+    not in the dynamics (the regime follows from the state)."""
+    half = 0.5 * scene.t1
+    first = simulate(Scene(scene.structure, scene.damper, scene.initial, half, scene.forcing), route, n_save=2)
+    e0 = first.energy.structural[0]
+    init = InitialState(first.x1[-1], first.v1[-1], first.x2[-1], first.v2[-1])
+    forcing = scene.forcing
+    if isinstance(forcing, Harmonic):
+        forcing = Harmonic(forcing.F, forcing.Omega, forcing.phase + forcing.Omega * half)
+    second = simulate(Scene(scene.structure, scene.damper, init, half, forcing), route, n_save=2)
+    return second.int_energy / half / e0
+
+
+OBJECTIVES = {**_TRAJECTORY_OBJECTIVES, "slow-mode": None}
+
+
 def objective_fn(scene, objective="rms", route=None, names=None):
     """`f(params: dict) -> scalar`: the objective of the scene with the named parameters set.
 
-    `objective` is a name in `OBJECTIVES` (rms, energy-integral, final-energy, slow-mode) or a
-    function of a `Trajectory`. The trajectory is saved at 0, t1/2, t1 (all the named
-    objectives need), and integrals are exact on the exact route."""
-    metric = OBJECTIVES[objective] if isinstance(objective, str) else objective
+    `objective` is a name in `OBJECTIVES` (rms, energy-integral, final-energy over [0, t1];
+    slow-mode = `late_energy`) or a function of a `Trajectory`. Integrals are exact on the exact
+    route."""
     if isinstance(objective, str) and objective not in OBJECTIVES:
         raise ValueError(f"Unknown objective `{objective}`; known: {', '.join(OBJECTIVES)}.")
+    if objective == "slow-mode":
+        return lambda params: late_energy(set_params(scene, params), route)
+    metric = OBJECTIVES[objective] if isinstance(objective, str) else objective
 
     def f(params):
-        sc = set_params(scene, params)
-        return metric(simulate(sc, route, n_save=3))
+        return metric(simulate(set_params(scene, params), route, n_save=2))
 
     return f
 
@@ -221,3 +248,57 @@ def optimise(
         prev = value
     optimum = {n: float(_to_constrained(u[n], *lims[n])) for n in names}
     return OptimiseResult(optimum, start, float(fn(optimum)), len(history), converged, reason, history)
+
+
+# ---------------------------------------------------------------- long horizons
+@dataclasses.dataclass
+class GradientCheck:
+    """AD gradient against central differences at two step sizes (see `check_gradient`)."""
+
+    ad: dict
+    fd_coarse: dict
+    fd_fine: dict
+    informative: bool
+    worst: float
+
+
+def check_gradient(fn, params: dict, rel_steps=(1e-3, 1e-4), rtol=0.05) -> GradientCheck:
+    """Is the gradient of `fn` at `params` informative for an optimiser?
+
+    Over many impacts an objective becomes a rough function of the parameters (the impact
+    sequence rearranges on scales far below any step an optimiser takes): its exact derivative
+    then describes only the local wiggle. This compares the AD gradient with central differences
+    at two relative steps; the gradient counts as informative when all three agree within `rtol`
+    (relative to their largest magnitude). `worst` is the largest relative disagreement."""
+    g = jax.grad(fn)({k: jnp.asarray(v, jnp.float64) for k, v in params.items()})
+    fj = jax.jit(fn)
+    fds = []
+    for rel in rel_steps:
+        fd = {}
+        for k, v in params.items():
+            v = float(v)
+            h = rel * (abs(v) if v != 0 else 1.0)
+            fd[k] = (float(fj({**params, k: v + h})) - float(fj({**params, k: v - h}))) / (2 * h)
+        fds.append(fd)
+    worst = 0.0
+    for k in params:
+        vals = [float(g[k]), fds[0][k], fds[1][k]]
+        scale = max(abs(x) for x in vals) or 1.0
+        worst = max(worst, (max(vals) - min(vals)) / scale)
+    return GradientCheck({k: float(v) for k, v in g.items()}, fds[0], fds[1], worst <= rtol, worst)
+
+
+def ensemble_objective(scene, objective="rms", route=None, *, vary="v10", spread=0.05, n=16):
+    """Remedy for rough long-horizon objectives: the objective averaged over an ensemble of
+    initial conditions, `vary` (a parameter name, by default the initial velocity) spread
+    uniformly over +-`spread` relative around its value, evaluated as one vmap. Averaging over
+    the ensemble smooths the dependence on the design parameters at the scale of the spread
+    while keeping its trend; the gradient of the mean is the mean of exact gradients."""
+    base = float(get_params(scene, [vary])[vary])
+    offsets = jnp.linspace(-spread, spread, n) * (abs(base) if base != 0 else 1.0)
+    inner = objective_fn(scene, objective, route)
+
+    def f(params):
+        return jnp.mean(jax.vmap(lambda dv: inner({**params, vary: base + dv}))(offsets))
+
+    return f

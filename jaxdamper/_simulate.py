@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 
 from ._routes.base import AbstractRoute
-from ._routes.exact import Exact
+from ._routes.exact import Exact, is_linear
 from ._scene import Scene
 from ._validate import traced_range
 
@@ -81,6 +83,8 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
     reason = route.supports(scene)
     if reason is not None:
         raise NotImplementedError(reason + "; use route=Hybrid(...).")
+    if isinstance(route, Exact) and not route.linear and is_linear(scene):
+        route = dataclasses.replace(route, linear=True)  # decided here, where d is concrete
     if ts is None:
         if int(n_save) < 2:
             raise ValueError(f"Argument `n_save` must be >= 2, but is {n_save}.")

@@ -9,10 +9,13 @@ Where the paper and the computation disagree (see the README's table):
   $\zeta = 0$: it drops the term $2\mu\zeta_1\omega_a s^3$ (`char_poly_exact` keeps it).
 - Eq. 13's real parts are $-\omega_a(\zeta_1 \pm \sqrt{\zeta_1^2-\mu})/2$; the text after Eq. 14
   says the real parts are "$\omega_a\zeta/2$" (sign and symbol misprinted).
-- Eq. 21's $(\zeta_1 + \mu/2)$ does not join Eq. 22 at $\zeta_1 = \sqrt\mu$ (it gives
-  $-(1/\sqrt\mu + 1/2)\dot x_{10}/\omega_a$ against Eq. 22's $-\dot x_{10}/(\sqrt\mu\,\omega_a)$);
-  the leading-order slow-flow solution gives $y_0^* = -\zeta_1\dot x_{10}/(\mu\omega_a)$, which
-  does (`x20_opt_leading`).
+- Eqs. 21-23 against the exact slow-mode optimum (`x20_cancel_slow_exact`, what the late-time
+  energy is minimised by): Eq. 23 holds at second order (gap ~ mu); Eq. 21 as printed at
+  ~mu^0.6 (its mu/2 term beats the leading-order -zeta1/mu, ~mu^0.5); Eq. 22 does *not* hold at
+  its claimed order: at the double root the neglected O(mu) terms split the eigenvalue by a
+  square root and the gap falls only like mu^0.2-0.3. `x20_opt_eq22_corrected` adds the
+  mu^(1/4) term (coefficient fitted, ~1.0) and falls like mu^0.8. The O(1) jump between Eqs. 21
+  and 22 at zeta1 = sqrt(mu) is the same singularity.
 """
 
 from __future__ import annotations
@@ -124,6 +127,28 @@ def x20_opt_paper(mu, zeta1, v0, omega_a=1.0):
     if zeta1 < math.sqrt(mu):
         return x20_opt_eq21(mu, zeta1, v0, omega_a)
     return x20_opt_eq23(mu, zeta1, v0, omega_a)
+
+
+def x20_opt_eq22_corrected(mu, v0, omega_a=1.0):
+    r"""Eq. 22 with its next term, $-(1 + \mu^{1/4})\dot x_{10}/(\sqrt\mu\,\omega_a)$.
+
+    At $\zeta_1 = \sqrt\mu$ the slow flow has a double eigenvalue; the neglected O(mu)
+    terms split it by a square root, so the optimum moves by O(mu^(1/4)) relative and Eq. 22
+    converges only like mu^(1/4) (measured 0.21-0.29). The coefficient 1 of the mu^(1/4) term is
+    fitted to the exact slow-mode optimum (`x20_cancel_slow_exact`, 1.01 at mu = 6.25e-4), not
+    derived; with it the gap falls like mu^0.8 (experiments/closed_form_optima.py)."""
+    return -(1 + mu**0.25) * v0 / (math.sqrt(mu) * omega_a)
+
+
+def x20_opt_energy_integral(mu, zeta1, v0, omega=1.0):
+    r"""Exact minimiser of the integrated structural energy $\int_0^\infty E\,dt$ over $y_0$ for
+    the tuned linear system ($\omega_1 = \omega$, $\zeta = 0$, $x_{10} = 0$, $\dot x_{10} =
+    \dot x_{20} = v_0$): $y_0^* = -2\zeta_1(1+\mu)v_0/(\mu\omega)$, for every mu and zeta1 (not a
+    perturbation result). Found by gradient descent on the `energy-integral` objective
+    (experiments/closed_form_optima.py) and confirmed against the Lyapunov-equation value of the
+    quadratic form to round-off (tests/test_analytic.py). Not one of the paper's forms: it is
+    about twice Eq. 21 and differs from Eqs. 22-23, which minimise the late-time energy."""
+    return -2 * zeta1 * (1 + mu) * v0 / (mu * omega)
 
 
 def x20_opt_leading(mu, zeta1, v0, omega_a=1.0):

@@ -41,7 +41,7 @@ def test_slow_flow_eigenvalues_are_eq13_real_parts():
         assert np.max(np.abs(lam - ref)) < 1e-14
 
 
-def test_eq21_does_not_join_eq22_but_leading_form_does():
+def test_eq21_does_not_join_eq22():
     mu, v0 = 0.01, 1.0
     z1 = math.sqrt(mu) * (1 - 1e-9)
     gap_paper = analytic.x20_opt_eq21(mu, z1, v0) - analytic.x20_opt_eq22(mu, v0)
@@ -62,3 +62,58 @@ def test_eq23_cancels_slow_mode_of_slow_flow():
     # late amplitude decays at the fast rate, not the slow one
     late = np.max(np.abs(x[t > 300]))
     assert late < 10 * math.exp(-fast * 300) and late < 1e-3 * math.exp(-slow * 300)
+
+
+def _gaps(ratio, form):
+    mus = np.array([0.04, 0.01, 0.0025, 0.000625])
+    gaps = []
+    for mu in mus:
+        z1 = ratio * math.sqrt(mu)
+        ref = analytic.x20_cancel_slow_exact(mu, z1)
+        gaps.append(abs(form(mu, z1) - ref) / abs(ref))
+    return mus, np.array(gaps)
+
+
+def test_eq23_holds_at_second_order():
+    """Case III (zeta1 = 3 sqrt(mu)): Eq. 23 against the exact slow-mode optimum, relative gap
+    ~ mu (second order in eps = sqrt(mu); measured 4.1e-2, 1.05e-2, 2.65e-3, 6.65e-4)."""
+    mus, gaps = _gaps(3.0, lambda mu, z1: analytic.x20_opt_eq23(mu, z1, 1.0))
+    order = np.polyfit(np.log(mus), np.log(gaps), 1)[0]
+    assert 0.9 < order < 1.1, (gaps, order)
+
+
+def test_eq22_fails_its_order_and_the_corrected_form_restores_it():
+    """Case II (zeta1 = sqrt(mu)): Eq. 22's gap falls only like mu^0.2-0.3 (the double root splits
+    by a square root), below the mu^0.5 of a first-order perturbation result; the corrected form
+    -(1 + mu^(1/4))/sqrt(mu) falls like mu^0.8."""
+    mus, gaps = _gaps(1.0, lambda mu, z1: analytic.x20_opt_eq22(mu, 1.0))
+    order = np.polyfit(np.log(mus), np.log(gaps), 1)[0]
+    assert 0.15 < order < 0.35, (gaps, order)
+    mus, gaps_c = _gaps(1.0, lambda mu, z1: analytic.x20_opt_eq22_corrected(mu, 1.0))
+    order_c = np.polyfit(np.log(mus), np.log(gaps_c), 1)[0]
+    assert order_c > 0.7 and np.all(gaps_c < gaps), (gaps_c, order_c)
+
+
+def test_eq21_envelope_optimum_against_the_slow_mode():
+    """Case I (zeta1 = sqrt(mu)/2): the exact modes decay at rates that differ at O(mu) (0.0213
+    and 0.0292 at mu = 0.01), so the late-time optimum cancels the slower one. Eq. 21 as printed
+    approaches it like mu^0.6, the leading-order -zeta1/mu like mu^0.5: the printed mu/2 term is
+    a genuine next-order improvement for this objective."""
+    mus, gp = _gaps(0.5, lambda mu, z1: analytic.x20_opt_eq21(mu, z1, 1.0))
+    _, gl = _gaps(0.5, lambda mu, z1: analytic.x20_opt_leading(mu, z1, 1.0))
+    op = np.polyfit(np.log(mus), np.log(gp), 1)[0]
+    ol = np.polyfit(np.log(mus), np.log(gl), 1)[0]
+    assert 0.5 < op < 0.75 and 0.45 < ol < 0.55 and np.all(gp < gl), (gp, gl, op, ol)
+
+
+def test_energy_integral_optimum_is_exact():
+    """int_0^inf E dt = z0^T P z0 with A^T P + P A = -Q (Lyapunov); it is quadratic in y0, and its
+    minimiser equals -2 zeta1 (1 + mu) v0/(mu omega) to round-off for any mu, zeta1."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(1)
+    for mu, z1 in zip(rng.uniform(0.001, 0.5, 6), rng.uniform(0.02, 1.0, 6)):
+        A = np.array([[0, 1, 0, 0], [-1 - mu, -2 * mu * z1, mu, 2 * mu * z1], [0, 0, 0, 1], [1, 2 * z1, -1, -2 * z1]])
+        P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.diag([0.5, 0.5, 0.0, 0.0]))
+        y_star = -(P[2, 1] + P[2, 3]) / P[2, 2]
+        assert abs(y_star - analytic.x20_opt_energy_integral(mu, z1, 1.0)) < 1e-9 * abs(y_star)

@@ -157,3 +157,27 @@ def test_bounds_keep_parameters_inside():
 def test_unknown_parameter_is_named():
     with pytest.raises(ValueError, match="Unknown parameter `gap`"):
         jd.get_params(jd.io.reference_scene(t1=1.0), ["gap"])
+
+
+def test_cli_sensitivity_and_optimise_json_contract(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps(dict(jd.io.REFERENCE_SCENE, t1=1.0)))
+    r = subprocess.run([sys.executable, "-m", "jaxdamper.cli", "sensitivity", str(f), "--wrt", "zeta1,x20,d",
+                        "--metric", "rms", "--json"], capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out["gradient"]) == {"zeta1", "x20", "d"} and all(math.isfinite(v) for v in out["gradient"].values())
+    r = subprocess.run([sys.executable, "-m", "jaxdamper.cli", "optimise", str(f), "--params", "d",
+                        "--objective", "rms", "--steps", "5", "--json"], capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out) >= {"optimum", "objective_start", "objective_end", "steps", "history"}
+    assert "d" in out["optimum"] and out["objective_end"] <= out["objective_start"]
+    assert len(out["history"]) == out["steps"]
+    r = subprocess.run([sys.executable, "-m", "jaxdamper.cli", "optimise", str(f), "--params", "gap", "--json"],
+                       capture_output=True, text=True, check=False)
+    assert r.returncode == 2 and "unknown parameter gap" in r.stderr

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import expm
 
-from .._contact import is_kelvin_voigt_family
+from .._contact import KelvinVoigt, is_kelvin_voigt_family
 from .._model import (
     FREE,
     LEFT,
@@ -49,18 +49,36 @@ from .base import AbstractRoute
 _TWO_PI = 2.0 * jnp.pi
 
 
+_MAX_DOUBLINGS = 24
+
+
 def van_loan(A, z, s):
-    """State $e^{As}z$ and Gramian $\\int_0^s e^{At}zz^\\top e^{A^\\top t}dt$ from one expm."""
+    r"""State $e^{As}z$ and Gramian $\int_0^s e^{At}zz^\top e^{A^\top t}dt$ (Van Loan 1978).
+
+    The block exponential holds $e^{-A^\top s}$, which grows like $e^{\sigma s}$ for a decay
+    rate $\sigma$ and ruins the Gramian of a long segment by cancellation. So the block is
+    exponentiated over $s/2^k$ with $\|A\|_1 s/2^k \le 8$, and the Gramian doubled back,
+    $G(2s) = G(s) + e^{As}G(s)e^{A^\top s}$ (a fixed-length masked loop, differentiable)."""
     n = A.shape[0]
     scale = jax.lax.stop_gradient(jnp.max(jnp.abs(z)))
     scale = jnp.where(scale > 0, scale, 1.0)
     zh = z / scale
+    norm = jax.lax.stop_gradient(jnp.max(jnp.sum(jnp.abs(A), axis=0)) * jnp.abs(s))
+    k = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 8.0)), 0, _MAX_DOUBLINGS)
+    h = s / 2.0**k
     top = jnp.concatenate([A, jnp.outer(zh, zh)], axis=1)
     bot = jnp.concatenate([jnp.zeros((n, n)), -A.T], axis=1)
-    F = expm(jnp.concatenate([top, bot], axis=0) * s)
+    F = expm(jnp.concatenate([top, bot], axis=0) * h)
     Phi = F[:n, :n]
-    G = (scale**2) * F[:n, n:] @ Phi.T
-    return Phi @ z, G
+    G = F[:n, n:] @ Phi.T
+
+    def double(i, c):
+        Phi, G = c
+        G2 = G + Phi @ G @ Phi.T
+        return jnp.where(i < k, Phi @ Phi, Phi), jnp.where(i < k, G2, G)
+
+    Phi, G = jax.lax.fori_loop(0, _MAX_DOUBLINGS, double, (Phi, G))
+    return Phi @ z, (scale**2) * G
 
 
 def _grid_steps(model: LinearModel, scene, n_grid):
@@ -166,12 +184,16 @@ class Exact(AbstractRoute):
     - `graze_margin`: interior minima whose Hermite estimate lies within
       `graze_margin * dt^2 * |l''|` of zero are resolved exactly (default 1e-2, about 100x the
       cubic interpolation error at n_grid = 32).
+    - `linear`: set by `simulate` (outside jit) when the scene is exactly the linear system of
+      Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the horizon is then one matrix
+      exponential. Setting it by hand for any other scene is refused.
     """
 
     n_grid: int = eqx.field(static=True, default=32)
     block: int = eqx.field(static=True, default=32)
     max_events: int = eqx.field(static=True, default=256)
     graze_margin: float = eqx.field(static=True, default=1e-2)
+    linear: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if self.n_grid < 8:
@@ -357,7 +379,10 @@ class Exact(AbstractRoute):
     def run(self, scene, ts):
         model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
         t1 = scene.t1
-        if _is_linear(scene):
+        if self.linear and not isinstance(scene.damper.contact, KelvinVoigt):
+            raise ValueError("Exact(linear=True) needs d = 0 and the unclamped KelvinVoigt law.")
+        if self.linear:
+            t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
             # d = 0 with the unclamped law: both contact regimes are the same linear system
             # (Eqs. 5-6), so the whole horizon is one matrix exponential and there is no switch
             E = self.max_events
@@ -464,12 +489,10 @@ class Exact(AbstractRoute):
         )
 
 
-def _is_linear(scene) -> bool:
+def is_linear(scene) -> bool:
     """True when the clearance is a concrete zero and the law is the unclamped Kelvin-Voigt
     spring-dashpot: then the scene is exactly the linear system of Eqs. 5-6. A traced d (being
     differentiated) keeps the switching machinery, which is exact there too."""
-    from .._contact import KelvinVoigt
-
     d = scene.damper.d
     if isinstance(d, jax.core.Tracer) or not isinstance(scene.damper.contact, KelvinVoigt):
         return False

@@ -1,0 +1,131 @@
+"""The clearance (Section 3.2, Fig. 6), and where gradients stop being informative.
+
+    python experiments/clearance.py [--out experiments/results] [--quick]
+
+Scene (the paper's kind: free decay of a lightly damped SDOF with an impact damper): M = 1,
+omega = 2 pi, zeta = 0.01, clamped Kelvin-Voigt contact omega1 = 50 omega, zeta1 = 0.1, both
+masses released together at v0 = 1 (x2 = 0), horizon 20 periods; mu = 0.02, 0.05, 0.1.
+
+1. Fig. 6: RMS of x1 over [0, t1] against d/A0 (A0: the RMS without the damper), one vmap of
+   value-and-gradient over 200 log-spaced clearances (60 with --quick) per mu, on the exact route.
+2. Gradient reliability against horizon: `jd.check_gradient` of dRMS/dd at d = 0.5 v0/omega
+   for 2, 5, 10, 20 periods, and for the ensemble-averaged objective (`jd.ensemble_objective`,
+   v10 spread +-5%, 16 members) at 20 periods.
+3. Optimal clearance, naive against remedied: L-BFGS on the 20-period RMS and on the ensemble
+   RMS, each from three starts, against the dense sweep of the same objective.
+
+Writes clearance.json and clearance.png.
+"""
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxdamper as jd
+
+W = 2 * math.pi
+
+
+def scene(mu, d, periods=20.0):
+    law = jd.Clamped(jd.KelvinVoigt(50 * W, 0.1))
+    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(mu, d, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
+                    t1=periods)
+
+
+def main(out, quick):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    route = jd.Exact(max_events=512)
+    n = 60 if quick else 200
+    a0 = float(jd.simulate(scene(0.05, 1e3), route, n_save=2).rms_x1)  # no impact: the bare RMS
+    ratios = np.logspace(-2, np.log10(20.0), n)
+    fig6 = {"A0": a0, "d_over_A0": ratios.tolist(), "mu": {}}
+    for mu in (0.02, 0.05, 0.1):
+        f = jd.objective_fn(scene(mu, 0.1), "rms", route)
+        vg = jax.jit(jax.vmap(jax.value_and_grad(lambda d: f({"d": d}))))
+        t0 = time.perf_counter()
+        v, g = vg(jnp.asarray(ratios * a0))
+        v.block_until_ready()
+        fig6["mu"][str(mu)] = {"rms_over_A0": (np.asarray(v) / a0).tolist(), "drms_dd": np.asarray(g).tolist(),
+                               "seconds": time.perf_counter() - t0}
+        best = int(np.argmin(v))
+        print(f"mu = {mu}: min RMS/A0 = {float(v[best]) / a0:.3f} at d/A0 = {ratios[best]:.3f} "
+              f"({n} clearances with gradients in {fig6['mu'][str(mu)]['seconds']:.1f} s)")
+
+    # 2. gradient reliability against the horizon
+    d0 = 0.5 / W
+    horizon = []
+    for periods in (2.0, 5.0, 10.0, 20.0):
+        chk = jd.check_gradient(jd.objective_fn(scene(0.05, d0, periods), "rms", route), {"d": d0})
+        horizon.append(dict(periods=periods, ad=chk.ad["d"], fd_1e3=chk.fd_coarse["d"], fd_1e4=chk.fd_fine["d"],
+                            worst=chk.worst, informative=chk.informative))
+        print(f"{periods:4.0f} periods: dRMS/dd AD {chk.ad['d']:+.4g}, FD(1e-3) {chk.fd_coarse['d']:+.4g}, "
+              f"FD(1e-4) {chk.fd_fine['d']:+.4g}: informative = {chk.informative}")
+    ens = jd.ensemble_objective(scene(0.05, d0, 20.0), "rms", route, vary="v10", spread=0.05, n=16)
+    chk = jd.check_gradient(ens, {"d": d0})
+    horizon.append(dict(periods=20.0, ensemble=True, ad=chk.ad["d"], fd_1e3=chk.fd_coarse["d"],
+                        fd_1e4=chk.fd_fine["d"], worst=chk.worst, informative=chk.informative))
+    print(f"20 periods, ensemble of 16: AD {chk.ad['d']:+.4g}, FD(1e-3) {chk.fd_coarse['d']:+.4g}, "
+          f"FD(1e-4) {chk.fd_fine['d']:+.4g}: informative = {chk.informative}")
+
+    # 3. optimal clearance: naive against ensemble, each against its own dense sweep
+    mu = 0.05
+    grid = np.linspace(0.2, 6.0, 40 if quick else 120) * a0
+    f_naive = jd.objective_fn(scene(mu, d0), "rms", route)
+    sweep_naive = np.asarray(jax.jit(jax.vmap(lambda d: f_naive({"d": d})))(jnp.asarray(grid)))
+    sweep_ens = np.asarray([float(ens({"d": d})) for d in grid[:: 4]])
+    grid_ens = grid[::4]
+    runs = []
+    for start in (1.0, 2.5, 4.0):
+        for name, fn in (("naive", f_naive), ("ensemble", ens)):
+            res = jd.optimise(fn, {"d": start * a0}, bounds={"d": (0.0, None)}, max_steps=25)
+            runs.append(dict(objective=name, start_over_A0=start, d_over_A0=res.optimum["d"] / a0,
+                             value_over_A0=res.value_end / a0, steps=res.steps, reason=res.reason))
+            print(f"{name:8s} from d/A0 = {start}: d/A0 = {res.optimum['d'] / a0:.3f}, RMS/A0 = {res.value_end / a0:.4f}")
+    best_naive = dict(d_over_A0=float(grid[np.argmin(sweep_naive)] / a0), value_over_A0=float(sweep_naive.min() / a0))
+    best_ens = dict(d_over_A0=float(grid_ens[np.argmin(sweep_ens)] / a0), value_over_A0=float(sweep_ens.min() / a0))
+    print("dense sweep minima: naive", best_naive, "ensemble", best_ens)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(16, 4.2))
+    for mu_s, rec in fig6["mu"].items():
+        ax[0].semilogx(ratios, rec["rms_over_A0"], lw=1, label=f"mu = {mu_s}")
+    ax[0].axhline(0.3, color="0.6", ls=":", lw=1, label="70% reduction")
+    ax[0].set_xlabel("d / A0"), ax[0].set_ylabel("RMS(x1) / A0"), ax[0].legend(fontsize=8)
+    ax[0].set_title("Fig. 6 (exact route, 20 periods)")
+    hz = [h for h in horizon if not h.get("ensemble")]
+    ax[1].semilogy([h["periods"] for h in hz], [max(h["worst"], 1e-12) for h in hz], "o-", label="naive")
+    ax[1].semilogy([20.0], [max(horizon[-1]["worst"], 1e-12)], "s", label="ensemble of 16")
+    ax[1].axhline(0.05, color="0.6", ls=":", label="check_gradient rtol")
+    ax[1].set_xlabel("horizon (periods)"), ax[1].set_ylabel("AD vs FD disagreement"), ax[1].legend(fontsize=8)
+    ax[1].set_title("when dRMS/dd stops being informative")
+    ax[2].plot(grid / a0, sweep_naive / a0, lw=1, label="RMS, 20 periods (sweep)")
+    ax[2].plot(grid_ens / a0, sweep_ens / a0, "o-", ms=3, lw=1, label="ensemble RMS (sweep)")
+    for r in runs:
+        ax[2].plot(r["d_over_A0"], r["value_over_A0"], "x" if r["objective"] == "naive" else "*", ms=9,
+                   color="C3" if r["objective"] == "naive" else "C2")
+    ax[2].set_xlabel("d / A0"), ax[2].set_ylabel("RMS / A0"), ax[2].legend(fontsize=8)
+    ax[2].set_title("L-BFGS optima: naive (x) and ensemble (*)")
+    fig.tight_layout()
+    fig.savefig(out / "clearance.png", dpi=110)
+    (out / "clearance.json").write_text(json.dumps(
+        {"fig6": fig6, "horizon": horizon, "optimise": runs, "sweep_best_naive": best_naive,
+         "sweep_best_ensemble": best_ens}, indent=1))
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser()
+    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    p.add_argument("--quick", action="store_true")
+    a = p.parse_args()
+    main(a.out, a.quick)
