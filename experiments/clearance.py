@@ -41,10 +41,10 @@ def scene(mu, d, periods=20.0):
 def main(out, quick):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    route = jd.Exact(max_events=512)
+    route = jd.Exact(max_events=768)
     n = 60 if quick else 200
     a0 = float(jd.simulate(scene(0.05, 1e3), route, n_save=2).rms_x1)  # no impact: the bare RMS
-    ratios = np.logspace(-2, np.log10(20.0), n)
+    ratios = np.logspace(-1, np.log10(20.0), n)
     fig6 = {"A0": a0, "d_over_A0": ratios.tolist(), "mu": {}}
     for mu in (0.02, 0.05, 0.1):
         f = jd.objective_fn(scene(mu, 0.1), "rms", route)

@@ -14,11 +14,12 @@ W_STRUCT = 1e-5  # structure frequency << contact frequency: Eq. 24 neglects the
 
 
 def single_impact(beta, clamped, mu=0.05, omega1=1.0, route=None):
-    """One contact of the impact mass, arriving at unit relative speed on the right wall."""
+    """One contact of the impact mass, starting on the right wall of a 1 mm clearance at unit
+    relative speed (with d = 0 the unclamped law would be one linear system, without switches)."""
     zeta1 = beta / math.sqrt(1 + mu)
     law = jd.KelvinVoigt(omega1, zeta1)
-    scene = jd.Scene(jd.SDOF(1.0, W_STRUCT, 0.0), jd.ImpactDamper(mu, 0.0, jd.Clamped(law) if clamped else law),
-                     jd.InitialState(0.0, 0.0, 0.0, 1.0), t1=12.0)
+    scene = jd.Scene(jd.SDOF(1.0, W_STRUCT, 0.0), jd.ImpactDamper(mu, 1e-3, jd.Clamped(law) if clamped else law),
+                     jd.InitialState(0.0, 0.0, 5e-4, 1.0), t1=12.0)
     tr = jd.simulate(scene, route or jd.Exact(max_events=8), n_save=2)
     imp = tr.impacts.as_list()[0]
     return -imp["v_rel_after"] / imp["v_rel_before"], imp["t_end"] - imp["t_start"], tr

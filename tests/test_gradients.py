@@ -78,8 +78,8 @@ def test_restitution_derivative_matches_eq27():
 
     def alpha_of(beta):
         law = jd.Clamped(jd.KelvinVoigt(1.0, beta / jnp.sqrt(1 + mu)))
-        scene = jd.Scene(jd.SDOF(1.0, 1e-5, 0.0), jd.ImpactDamper(mu, 0.0, law),
-                         jd.InitialState(0.0, 0.0, 0.0, 1.0), t1=4.0)
+        scene = jd.Scene(jd.SDOF(1.0, 1e-5, 0.0), jd.ImpactDamper(mu, 1e-3, law),
+                         jd.InitialState(0.0, 0.0, 5e-4, 1.0), t1=4.0)
         imp = jd.simulate(scene, jd.Exact(max_events=4), n_save=2).impacts
         return -imp.v_rel_after[0] / imp.v_rel_before[0]
 
@@ -181,3 +181,16 @@ def test_cli_sensitivity_and_optimise_json_contract(tmp_path):
     r = subprocess.run([sys.executable, "-m", "jaxdamper.cli", "optimise", str(f), "--params", "gap", "--json"],
                        capture_output=True, text=True, check=False)
     assert r.returncode == 2 and "unknown parameter gap" in r.stderr
+
+
+def test_joint_optimisation_does_not_push_zeta1_up():
+    """Section 3.1's 'zeta1 as high as possible' with the optimal x20, tested: L-BFGS on the
+    late-time energy over (zeta1, x20), mu = 0.01, from zeta1 = 0.3, ends near sqrt(mu) = 0.1
+    (measured 0.102 on the window [100, 200]), because the slow mode survives Eq. 23 at O(mu)."""
+    mu = 0.01
+    scene = jd.Scene(jd.SDOF(1.0, 1.0, 0.0), jd.ImpactDamper(mu, 0.0, jd.KelvinVoigt(1.0, 0.3)),
+                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=200.0)
+    f = jd.objective_fn(scene, "slow-mode")
+    res = jd.optimise(lambda p: jnp.log(f(p)), {"zeta1": 0.3, "x20": analytic.x20_cancel_slow_exact(mu, 0.3)},
+                      bounds={"zeta1": (0.0, 2.0)}, max_steps=60)
+    assert res.converged and abs(res.optimum["zeta1"] - 0.1) < 0.01, res.optimum

@@ -81,6 +81,26 @@ def van_loan(A, z, s):
     return Phi @ z, (scale**2) * G
 
 
+def _advance(model, r, g, p, z, tau, dt_grid):
+    """State at a switch: $e^{A\tau}z$ corrected by one Newton step on the guard. Both passes
+    call this, so the replay reproduces the search's states and decisions to round-off instead
+    of drifting from them (on ill-conditioned impact sequences the two would separate).
+
+    Returns (time correction, corrected state before the reset, consistent): a correction
+    larger than 1e-6 of the grid step cannot come from a converged root, and marks the
+    switching sequence as inconsistent with the state."""
+    A = model.A[r]
+    zm = expm(A * tau) @ z
+    a = model.pieces[r, g, p]
+    dz = A @ zm
+    ell, dell = a @ zm, a @ dz
+    use = dell != 0
+    dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
+    consistent = jnp.abs(jax.lax.stop_gradient(dt)) <= 1e-6 * dt_grid
+    dt = jnp.where(consistent, dt, 0.0)
+    return dt, zm + dt * dz, consistent
+
+
 def _grid_steps(model: LinearModel, scene, n_grid):
     """Grid step per regime: 1/n_grid of the shortest period present in that regime."""
     w = model.omega
@@ -186,7 +206,8 @@ class Exact(AbstractRoute):
       cubic interpolation error at n_grid = 32).
     - `linear`: set by `simulate` (outside jit) when the scene is exactly the linear system of
       Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the horizon is then one matrix
-      exponential. Setting it by hand for any other scene is refused.
+      exponential, and no impacts are recorded (the walls coincide; every zero crossing of y
+      would be one). Setting it by hand for any other scene is refused.
     """
 
     n_grid: int = eqx.field(static=True, default=32)
@@ -339,15 +360,23 @@ class Exact(AbstractRoute):
             return (~done) & (i < E)
 
         def ev_body(c):
-            i, t, z, r, done, T, Gd, Pc = c
+            i, t, z, r, done, T, Gd, Pc, Zs = c
             t_ev, g, p = next_event(t, z, r)
             hit = jnp.isfinite(t_ev)
-            zm = expm(model.A[r] * (t_ev - t)) @ z
+            # polish the root with the replay's own propagator (two Newton steps, quadratic
+            # convergence from the interval search's ~1e-6 grid-step accuracy to round-off), so
+            # the replay finds it consistent
+            tau = jnp.where(hit, t_ev - t, 0.0)
+            for _ in range(2):
+                dt, zm, _ = _advance(model, r, g, p, z, tau, jnp.inf)
+                tau = tau + dt
+            t_ev = t + tau
             zp = model.reset[r, g] @ zm
             rn = model.target[r, g]
             T = T.at[i].set(jnp.where(hit, t_ev, jnp.inf))
             Gd = Gd.at[i].set(g)
             Pc = Pc.at[i].set(p)
+            Zs = Zs.at[i].set(zm)
             return (
                 i + hit.astype(i.dtype),
                 jnp.where(hit, t_ev, t),
@@ -357,6 +386,7 @@ class Exact(AbstractRoute):
                 T,
                 Gd,
                 Pc,
+                Zs,
             )
 
         z0 = model.z0
@@ -370,10 +400,11 @@ class Exact(AbstractRoute):
             jnp.full((E,), jnp.inf),
             jnp.zeros((E,), dtype=jnp.int64),
             jnp.zeros((E,), dtype=jnp.int64),
+            jnp.zeros((E, model.n)),
         )
-        i, t, z, r, done, T, Gd, Pc = jax.lax.while_loop(ev_cond, ev_body, init)
+        i, t, z, r, done, T, Gd, Pc, Zs = jax.lax.while_loop(ev_cond, ev_body, init)
         overflow = ~done
-        return r0, T, Gd, Pc, i, overflow
+        return r0, T, Gd, Pc, Zs, i, overflow
 
     # ------------------------------------------------------------------ replay
     def run(self, scene, ts):
@@ -389,8 +420,9 @@ class Exact(AbstractRoute):
             r0, n_ev, overflow = jnp.asarray(RIGHT), jnp.asarray(0), jnp.asarray(False)
             T = jnp.full((E,), jnp.inf)
             Gd = Pc = jnp.zeros((E,), dtype=jnp.int64)
+            Zs = jnp.zeros((E, model.n))
         else:
-            r0, T, Gd, Pc, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
+            r0, T, Gd, Pc, Zs, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
         t1 = eqx.error_if(
             t1,
             overflow,
@@ -409,19 +441,24 @@ class Exact(AbstractRoute):
         E = self.max_events
         valid = jnp.arange(E) < n_ev
 
+        dts = _grid_steps(model, scene, self.n_grid)
+
+        def keep_value(value, x):
+            """`value` as the value, the derivative of `x` as the derivative."""
+            return value + (x - jax.lax.stop_gradient(x))
+
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
-            t_s, g, p, ok = inp
-            A = model.A[r_prev]
+            t_s, g, p, ok, zm_search = inp
             tau = jnp.where(ok, t_s - t_prev, 0.0)
-            zm, G = van_loan(A, z_prev, tau)
-            a = model.pieces[r_prev, g, p]
-            dz = A @ zm
-            ell, dell = a @ zm, a @ dz
-            use = ok & (dell != 0)
-            dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
-            t_e = t_prev + tau + dt
-            zm = zm + dt * dz
+            # t_s is the search's converged time, so this correction is ~round-off in value; its
+            # derivative is the implicit-function-theorem sensitivity of the switching time. The
+            # values are the search's own (one trajectory, computed once): two computations of an
+            # ill-conditioned impact sequence that differ at round-off would separate.
+            dt, zm, consistent = _advance(model, r_prev, g, p, z_prev, tau, dts[r_prev])
+            _, G = van_loan(model.A[r_prev], z_prev, tau)
+            t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
+            zm = jnp.where(ok, keep_value(zm_search, zm), zm)
             G = G + dt * jnp.outer(zm, zm)
             zp = model.reset[r_prev, g] @ zm
             rn = model.target[r_prev, g]
@@ -430,11 +467,19 @@ class Exact(AbstractRoute):
                 jnp.where(ok, zp, z_prev),
                 jnp.where(ok, rn, r_prev),
             )
-            return new, (t_e, zm, zp, r_prev, rn, jnp.where(ok, G, 0.0))
+            return new, (t_e, zm, zp, r_prev, rn, jnp.where(ok, G, 0.0), consistent | ~ok)
 
         z0 = model.z0
-        (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Gseg) = jax.lax.scan(
-            step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid)
+        (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Gseg, consistent) = jax.lax.scan(
+            step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid, Zs)
+        )
+        t1 = eqx.error_if(
+            t1,
+            ~jnp.all(consistent),
+            "Exact route: the impact sequence is ill-conditioned at this horizon (a switching "
+            "time could not be reproduced from its state to round-off). The response here "
+            "depends on the parameters more finely than float64 resolves: shorten t1, or average "
+            "over an ensemble of initial conditions (jaxdamper.ensemble_objective).",
         )
         _, G_last = van_loan(model.A[r_last], z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
