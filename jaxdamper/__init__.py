@@ -52,6 +52,7 @@ from ._optimise import (  # noqa: E402
     GradientCheck as GradientCheck,
     check_gradient as check_gradient,
     ensemble_objective as ensemble_objective,
+    smoothed_objective as smoothed_objective,
     late_energy as late_energy,
     OptimiseResult as OptimiseResult,
     get_params as get_params,

@@ -289,16 +289,69 @@ def check_gradient(fn, params: dict, rel_steps=(1e-3, 1e-4), rtol=0.05) -> Gradi
 
 
 def ensemble_objective(scene, objective="rms", route=None, *, vary="v10", spread=0.05, n=16):
-    """Remedy for rough long-horizon objectives: the objective averaged over an ensemble of
-    initial conditions, `vary` (a parameter name, by default the initial velocity) spread
-    uniformly over +-`spread` relative around its value, evaluated as one vmap. Averaging over
-    the ensemble smooths the dependence on the design parameters at the scale of the spread
-    while keeping its trend; the gradient of the mean is the mean of exact gradients."""
+    """The objective averaged over an ensemble of initial conditions: `vary` (a parameter name,
+    by default the initial velocity) spread uniformly over +-`spread` relative around its value,
+    one vmap. It smooths the *values* of a rough long-horizon objective (a design that works for
+    a range of excitations), but its AD gradient is the mean of exact derivatives, which keeps
+    their spikes (measured in experiments/clearance.py): wrap it in `smoothed_objective` to
+    optimise it."""
     base = float(get_params(scene, [vary])[vary])
     offsets = jnp.linspace(-spread, spread, n) * (abs(base) if base != 0 else 1.0)
     inner = objective_fn(scene, objective, route)
 
     def f(params):
         return jnp.mean(jax.vmap(lambda dv: inner({**params, vary: base + dv}))(offsets))
+
+    return f
+
+
+def smoothed_objective(fn, sigma: dict, order: int = 8):
+    r"""Remedy for rough objectives: $f_\sigma(\theta) = E[f(\theta + \sigma\odot\xi)]$,
+    $\xi \sim N(0, I)$, over the parameters named in `sigma` (absolute widths), by a product
+    Gauss-Hermite rule of `order` nodes per parameter (one vmap), and its gradient by Stein's
+    identity, $\nabla f_\sigma = E[f(\theta + \sigma\odot\xi)\,\xi]/\sigma$.
+
+    The gradient uses values only. The exact derivative of a rough function is a sum of spikes
+    (the impact sequence rearranging), and averaging such derivatives over an ensemble keeps the
+    spikes (measured in experiments/clearance.py); Stein's form is the derivative of the
+    smoothed function itself, on the scale sigma that an optimiser can use. Cost: order^k
+    evaluations for k smoothed parameters."""
+    import numpy as np
+
+    names = list(sigma)
+    x, w = np.polynomial.hermite_e.hermegauss(order)  # probabilists' Hermite: weight e^{-x^2/2}
+    w = w / w.sum()
+    grids = np.meshgrid(*([x] * len(names)), indexing="ij")
+    nodes = jnp.asarray(np.stack([g.ravel() for g in grids], axis=1))  # (order^k, k)
+    weights = jnp.asarray(np.prod(np.meshgrid(*([w] * len(names)), indexing="ij"), axis=0).ravel())
+    sig = jnp.asarray([float(sigma[n]) for n in names])
+
+    def values(params):
+        def at(node):
+            shifted = dict(params)
+            for i, n in enumerate(names):
+                shifted[n] = params[n] + sig[i] * node[i]
+            return fn(shifted)
+
+        return jax.vmap(at)(nodes)
+
+    @jax.custom_jvp
+    def f(params):
+        return jnp.sum(weights * values(params))
+
+    @f.defjvp
+    def f_jvp(primals, tangents):
+        (params,), (dparams,) = primals, tangents
+        vals = jax.lax.stop_gradient(values(params))
+        value = jnp.sum(weights * vals)
+        grad = {n: jnp.sum(weights * vals * nodes[:, i]) / sig[i] for i, n in enumerate(names)}
+        # parameters that are not smoothed keep their exact derivative
+        others = {k: v for k, v in params.items() if k not in names}
+        if others:
+            _, d_other = jax.jvp(lambda o: jnp.sum(weights * values({**params, **o})), (others,),
+                                 ({k: dparams[k] for k in others},))
+        else:
+            d_other = 0.0
+        return value, sum(grad[n] * dparams[n] for n in names) + d_other
 
     return f

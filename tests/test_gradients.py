@@ -194,3 +194,23 @@ def test_joint_optimisation_does_not_push_zeta1_up():
     res = jd.optimise(lambda p: jnp.log(f(p)), {"zeta1": 0.3, "x20": analytic.x20_cancel_slow_exact(mu, 0.3)},
                       bounds={"zeta1": (0.0, 2.0)}, max_steps=60)
     assert res.converged and abs(res.optimum["zeta1"] - 0.1) < 0.01, res.optimum
+
+
+def test_check_gradient_tells_smooth_from_rough(ref1):
+    ok = jd.check_gradient(jd.objective_fn(ref1, "rms", jd.Exact()), {"d": float(ref1.damper.d)})
+    assert ok.informative and ok.worst < 1e-3, ok
+    rough = jd.check_gradient(lambda p: jnp.sin(p["a"]) + 1e-3 * jnp.sin(1e5 * p["a"]), {"a": 0.3})
+    assert not rough.informative, rough  # AD sees the ripple (slope 100), differences do not
+
+
+def test_smoothed_objective_gradient_is_stein_exact_for_polynomials():
+    """For f = a^3 + a b^2 the Gaussian-smoothed objective is a^3 + 3 s_a^2 a + a (b^2 + s_b^2);
+    Gauss-Hermite with 8 nodes integrates these polynomials exactly, so value and Stein gradient
+    match to round-off."""
+    sa, sb = 0.1, 0.2
+    g = jd.smoothed_objective(lambda p: p["a"] ** 3 + p["a"] * p["b"] ** 2, {"a": sa, "b": sb}, order=8)
+    a, b = 0.7, -0.4
+    v, grad = jax.value_and_grad(g)({"a": a, "b": b})
+    assert abs(float(v) - (a**3 + 3 * sa**2 * a + a * (b**2 + sb**2))) < 1e-13
+    assert abs(float(grad["a"]) - (3 * a**2 + 3 * sa**2 + b**2 + sb**2)) < 1e-12
+    assert abs(float(grad["b"]) - 2 * a * b) < 1e-12
