@@ -9,10 +9,11 @@ masses released together at v0 = 1 (x2 = 0), horizon 20 periods; mu = 0.02, 0.05
 1. Fig. 6: RMS of x1 over [0, t1] against d/A0 (A0: the RMS without the damper), one vmap of
    value-and-gradient over 200 log-spaced clearances (60 with --quick) per mu, on the exact route.
 2. Gradient reliability against horizon: `jd.check_gradient` of dRMS/dd at d = 0.5 v0/omega
-   for 2, 5, 10, 20 periods, and for the ensemble-averaged objective (`jd.ensemble_objective`,
-   v10 spread +-5%, 16 members) at 20 periods.
-3. Optimal clearance, naive against remedied: L-BFGS on the 20-period RMS and on the ensemble
-   RMS, each from three starts, against the dense sweep of the same objective.
+   for 2, 5, 10, 20 periods; at 20 periods also for the ensemble-averaged objective
+   (`jd.ensemble_objective`, v10 +-5%, 16 members: its AD gradient stays spiky) and for the
+   Gauss-Hermite smoothed objective (`jd.smoothed_objective`, sigma = 0.1 A0, 8 nodes).
+3. Optimal clearance, naive against remedied: L-BFGS on the 20-period RMS and on its smoothed
+   version, each from three starts, against the dense sweep of the same objective.
 
 Writes clearance.json and clearance.png.
 """
@@ -68,29 +69,32 @@ def main(out, quick):
         print(f"{periods:4.0f} periods: dRMS/dd AD {chk.ad['d']:+.4g}, FD(1e-3) {chk.fd_coarse['d']:+.4g}, "
               f"FD(1e-4) {chk.fd_fine['d']:+.4g}: informative = {chk.informative}")
     ens = jd.ensemble_objective(scene(0.05, d0, 20.0), "rms", route, vary="v10", spread=0.05, n=16)
-    chk = jd.check_gradient(ens, {"d": d0})
-    horizon.append(dict(periods=20.0, ensemble=True, ad=chk.ad["d"], fd_1e3=chk.fd_coarse["d"],
-                        fd_1e4=chk.fd_fine["d"], worst=chk.worst, informative=chk.informative))
-    print(f"20 periods, ensemble of 16: AD {chk.ad['d']:+.4g}, FD(1e-3) {chk.fd_coarse['d']:+.4g}, "
-          f"FD(1e-4) {chk.fd_fine['d']:+.4g}: informative = {chk.informative}")
+    f20 = jd.objective_fn(scene(0.05, d0, 20.0), "rms", route)
+    smooth = jd.smoothed_objective(f20, {"d": 0.1 * a0}, order=8)
+    for label, fn in (("ensemble of 16", ens), ("smoothed, sigma = 0.1 A0", smooth)):
+        chk = jd.check_gradient(fn, {"d": d0}, rel_steps=(1e-1, 3e-2))
+        horizon.append(dict(periods=20.0, remedy=label, ad=chk.ad["d"], fd_1e1=chk.fd_coarse["d"],
+                            fd_3e2=chk.fd_fine["d"], worst=chk.worst, informative=chk.informative))
+        print(f"20 periods, {label}: AD {chk.ad['d']:+.4g}, FD(0.1) {chk.fd_coarse['d']:+.4g}, "
+              f"FD(0.03) {chk.fd_fine['d']:+.4g}: informative = {chk.informative}")
 
-    # 3. optimal clearance: naive against ensemble, each against its own dense sweep
-    mu = 0.05
-    grid = np.linspace(0.2, 6.0, 40 if quick else 120) * a0
-    f_naive = jd.objective_fn(scene(mu, d0), "rms", route)
-    sweep_naive = np.asarray(jax.jit(jax.vmap(lambda d: f_naive({"d": d})))(jnp.asarray(grid)))
-    sweep_ens = np.asarray([float(ens({"d": d})) for d in grid[:: 4]])
-    grid_ens = grid[::4]
+    # 3. optimal clearance: naive against smoothed, each against its own dense sweep
+    grid = np.linspace(0.5, 6.0, 40 if quick else 120) * a0  # smoothing nodes reach 0.43 A0 below d
+    sweep_naive = np.asarray(jax.jit(jax.vmap(lambda d: f20({"d": d})))(jnp.asarray(grid)))
+    grid_s = grid[::4]
+    sweep_s = np.asarray([float(smooth({"d": d})) for d in grid_s])
     runs = []
     for start in (1.0, 2.5, 4.0):
-        for name, fn in (("naive", f_naive), ("ensemble", ens)):
-            res = jd.optimise(fn, {"d": start * a0}, bounds={"d": (0.0, None)}, max_steps=25)
+        for name, fn in (("naive", f20), ("smoothed", smooth)):
+            # lower bound 0.5 A0: the smoothing nodes reach 4.3 sigma = 0.43 A0 below d
+            res = jd.optimise(fn, {"d": start * a0}, bounds={"d": (0.5 * a0, None)}, max_steps=15)
             runs.append(dict(objective=name, start_over_A0=start, d_over_A0=res.optimum["d"] / a0,
                              value_over_A0=res.value_end / a0, steps=res.steps, reason=res.reason))
-            print(f"{name:8s} from d/A0 = {start}: d/A0 = {res.optimum['d'] / a0:.3f}, RMS/A0 = {res.value_end / a0:.4f}")
+            print(f"{name:8s} from d/A0 = {start}: d/A0 = {res.optimum['d'] / a0:.3f}, "
+                  f"objective/A0 = {res.value_end / a0:.4f} ({res.reason})")
     best_naive = dict(d_over_A0=float(grid[np.argmin(sweep_naive)] / a0), value_over_A0=float(sweep_naive.min() / a0))
-    best_ens = dict(d_over_A0=float(grid_ens[np.argmin(sweep_ens)] / a0), value_over_A0=float(sweep_ens.min() / a0))
-    print("dense sweep minima: naive", best_naive, "ensemble", best_ens)
+    best_s = dict(d_over_A0=float(grid_s[np.argmin(sweep_s)] / a0), value_over_A0=float(sweep_s.min() / a0))
+    print("dense sweep minima: naive", best_naive, "smoothed", best_s)
 
     import matplotlib
 
@@ -103,24 +107,25 @@ def main(out, quick):
     ax[0].axhline(0.3, color="0.6", ls=":", lw=1, label="70% reduction")
     ax[0].set_xlabel("d / A0"), ax[0].set_ylabel("RMS(x1) / A0"), ax[0].legend(fontsize=8)
     ax[0].set_title("Fig. 6 (exact route, 20 periods)")
-    hz = [h for h in horizon if not h.get("ensemble")]
+    hz = [h for h in horizon if not h.get("remedy")]
     ax[1].semilogy([h["periods"] for h in hz], [max(h["worst"], 1e-12) for h in hz], "o-", label="naive")
-    ax[1].semilogy([20.0], [max(horizon[-1]["worst"], 1e-12)], "s", label="ensemble of 16")
+    for h, mk in zip([h for h in horizon if h.get("remedy")], ("s", "*")):
+        ax[1].semilogy([20.0], [max(h["worst"], 1e-12)], mk, ms=9, label=h["remedy"])
     ax[1].axhline(0.05, color="0.6", ls=":", label="check_gradient rtol")
     ax[1].set_xlabel("horizon (periods)"), ax[1].set_ylabel("AD vs FD disagreement"), ax[1].legend(fontsize=8)
     ax[1].set_title("when dRMS/dd stops being informative")
     ax[2].plot(grid / a0, sweep_naive / a0, lw=1, label="RMS, 20 periods (sweep)")
-    ax[2].plot(grid_ens / a0, sweep_ens / a0, "o-", ms=3, lw=1, label="ensemble RMS (sweep)")
+    ax[2].plot(grid_s / a0, sweep_s / a0, "o-", ms=3, lw=1, label="smoothed RMS (sweep)")
     for r in runs:
         ax[2].plot(r["d_over_A0"], r["value_over_A0"], "x" if r["objective"] == "naive" else "*", ms=9,
                    color="C3" if r["objective"] == "naive" else "C2")
     ax[2].set_xlabel("d / A0"), ax[2].set_ylabel("RMS / A0"), ax[2].legend(fontsize=8)
-    ax[2].set_title("L-BFGS optima: naive (x) and ensemble (*)")
+    ax[2].set_title("L-BFGS optima: naive (x) and smoothed (*)")
     fig.tight_layout()
     fig.savefig(out / "clearance.png", dpi=110)
     (out / "clearance.json").write_text(json.dumps(
         {"fig6": fig6, "horizon": horizon, "optimise": runs, "sweep_best_naive": best_naive,
-         "sweep_best_ensemble": best_ens}, indent=1))
+         "sweep_best_smoothed": best_s}, indent=1))
 
 
 if __name__ == "__main__":
