@@ -99,7 +99,7 @@ def late_energy(scene, route=None):
 OBJECTIVES = {**_TRAJECTORY_OBJECTIVES, "slow-mode": None}
 
 
-def objective_fn(scene, objective="rms", route=None, names=None):
+def objective_fn(scene, objective="rms", route=None):
     """`f(params: dict) -> scalar`: the objective of the scene with the named parameters set.
 
     `objective` is a name in `OBJECTIVES` (rms, energy-integral, final-energy over [0, t1];
