@@ -25,6 +25,9 @@ from ._routes.hybrid import Hybrid as Hybrid  # noqa: E402
 from ._routes.smooth import Smooth as Smooth  # noqa: E402
 from ._scene import (  # noqa: E402
     SDOF as SDOF,
+    BeamDamper as BeamDamper,
+    BeamInitial as BeamInitial,
+    CantileverBeam as CantileverBeam,
     AbstractForcing as AbstractForcing,
     Harmonic as Harmonic,
     ImpactDamper as ImpactDamper,
@@ -45,7 +48,10 @@ from ._metrics import (  # noqa: E402
     final_energy as final_energy,
     normalised_energy as normalised_energy,
     rms as rms,
+    rms_tip as rms_tip,
 )
+from . import _beam as beam  # noqa: E402  (mode shapes, frequency roots)
+from ._beam_model import effective_sdof as effective_sdof  # noqa: E402
 from ._optimise import (  # noqa: E402
     OBJECTIVES as OBJECTIVES,
     PARAMETERS as PARAMETERS,
@@ -55,6 +61,7 @@ from ._optimise import (  # noqa: E402
     smoothed_objective as smoothed_objective,
     late_energy as late_energy,
     OptimiseResult as OptimiseResult,
+    RoughGradientWarning as RoughGradientWarning,
     get_params as get_params,
     objective_fn as objective_fn,
     optimise as optimise,

@@ -12,6 +12,11 @@ def rms(traj: Trajectory):
     return traj.rms_x1
 
 
+def rms_tip(traj: Trajectory):
+    r"""RMS of the output displacement (a beam's tip $W(l)$; $x_1$ on an SDOF) over [0, t1]."""
+    return traj.rms_tip
+
+
 def normalised_energy(traj: Trajectory):
     r"""$\sqrt{E(t)/E_0}$ at the save times, $E = M(\dot x_1^2 + \omega^2 x_1^2)/2$ (Fig. 3)."""
     e = traj.energy.structural
@@ -40,6 +45,7 @@ def final_energy(traj: Trajectory):
 
 OBJECTIVES = {
     "rms": rms,
+    "rms-tip": rms_tip,
     "energy-integral": energy_integral,
     "final-energy": final_energy,
 }

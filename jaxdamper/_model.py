@@ -27,7 +27,7 @@ X1, V1, X2, V2, H, U, W = range(7)
 
 
 class LinearModel(eqx.Module):
-    """The exact route's view of a piecewise-linear scene (see the module docstring).
+    r"""The exact route's view of a piecewise-linear scene (see the module docstring).
 
     - `A`: (3, n, n) regime matrices.
     - `pieces`: (3, 2, 2, n) for each regime and guard, two linear forms whose minimum times
@@ -36,7 +36,15 @@ class LinearModel(eqx.Module):
     - `target`: (3, 2) regime entered when the guard fires.
     - `reset`: (3, 2, n, n) map applied to the state when the guard fires (identity except for
       the restitution rule).
-    - `z0`: (n,) initial state; `energy_weights` quadratic forms for the energy account.
+    - `z0`: (n,) initial state.
+    - `c_x1`, `c_v1`: (n,) linear forms giving the structure's displacement and velocity at
+      the damper ($x_1$, $\dot x_1$; on a beam $W(x_0)$ and its rate); `c_tip` the output
+      displacement (the beam's tip; $x_1$ on an SDOF).
+    - `Q_energy`, `Q_diss`, `P_ext`: (n, n) forms of the structural energy
+      $\tfrac12 z^T Q z$, the structural dissipation rate $z^T Q_d z$ and the external power
+      $z^T P z$.
+    - `omega_max`, `mu_eff`: the fastest free frequency and the effective mass ratio at the
+      damper (they size the search grid).
     """
 
     A: jnp.ndarray
@@ -48,10 +56,15 @@ class LinearModel(eqx.Module):
     z0: jnp.ndarray
     k1_over_m: jnp.ndarray
     c1_over_m: jnp.ndarray
-    M: jnp.ndarray
     m: jnp.ndarray
-    omega: jnp.ndarray
-    c: jnp.ndarray
+    c_x1: jnp.ndarray
+    c_v1: jnp.ndarray
+    c_tip: jnp.ndarray
+    Q_energy: jnp.ndarray
+    Q_diss: jnp.ndarray
+    P_ext: jnp.ndarray
+    omega_max: jnp.ndarray
+    mu_eff: jnp.ndarray
     forced: bool = eqx.field(static=True)
     restitution: bool = eqx.field(static=True)
 
@@ -64,6 +77,13 @@ def _unit(n, i):
     return jnp.zeros(n).at[i].set(1.0)
 
 
+def impulse_reset(a, g, alpha):
+    r"""Restitution as a rank-one reset: the relative velocity $a^T z$ reverses and scales by
+    $\alpha$ under an impulse $J$ along $g$ ($z \to z + J g$):
+    $R = I - (1 + \alpha)\, g a^T / (a^T g)$."""
+    return jnp.eye(a.shape[0]) - (1.0 + alpha) * jnp.outer(g, a) / jnp.dot(a, g)
+
+
 def restitution_matrix(mu, alpha, n):
     """The reset of Eqs. 3-4 as an (n, n) map on a state whose entries 1 and 3 are v1 and v2
     (the exact route's z and the hybrid route's y both are): momentum kept, relative velocity
@@ -73,8 +93,8 @@ def restitution_matrix(mu, alpha, n):
     return R.at[V2, V1].set((1 + alpha) / (1 + mu)).at[V2, V2].set((mu - alpha) / (1 + mu))
 
 
-def linear_model(scene: Scene) -> LinearModel:
-    """Assemble the regime matrices and switching functions of a piecewise-linear scene."""
+def _contact_law(scene: Scene):
+    """(restitution, clamped, Kelvin-Voigt law or None), refusing laws that are not piecewise linear."""
     law = scene.damper.contact
     restitution = isinstance(law, Restitution)
     clamped = isinstance(law, Clamped)
@@ -91,88 +111,100 @@ def linear_model(scene: Scene) -> LinearModel:
             f"The exact route handles NoForcing and Harmonic forcing, but the scene has "
             f"{type(forcing).__name__}; use route=Hybrid(...) or Smooth(...)."
         )
-    forced = isinstance(forcing, Harmonic)
-    n = 7 if forced else 5
-    st, dm = scene.structure, scene.damper
-    w, z = st.omega, st.zeta
-    mu = dm.mu
-    if restitution:
-        w1sq = jnp.zeros(())
-        c1m = jnp.zeros(())
-    else:
-        w1sq = kv.omega1**2
-        c1m = 2.0 * kv.zeta1 * kv.omega1
+    return restitution, clamped, (None if restitution else kv)
 
-    free = jnp.zeros((n, n))
-    free = free.at[X1, V1].set(1.0).at[V1, X1].set(-(w**2)).at[V1, V1].set(-2.0 * z * w)
+
+def assemble(scene, free, c_x1, c_v1, b, g, z0, **fields) -> LinearModel:
+    r"""The regimes of an impact damper on any linear structure.
+
+    `free` is the free-flight matrix (structure and forcing; the impact mass's rows are set
+    here), `c_x1`/`c_v1` the structure's displacement/velocity at the damper, `b` how the
+    contact acceleration of the impact mass, $f$ (force $m f$ on the structure), enters the
+    structure's rows, `g` the state change per unit impulse on the structure (restitution).
+    """
+    restitution, clamped, kv = _contact_law(scene)
+    n = free.shape[0]
     free = free.at[X2, V2].set(1.0)
-    if forced:
-        free = free.at[V1, U].set(1.0)
-        free = free.at[U, W].set(-forcing.Omega).at[W, U].set(forcing.Omega)
+    if restitution:
+        w1sq, c1m = jnp.zeros(()), jnp.zeros(())
+    else:
+        w1sq, c1m = kv.omega1**2, 2.0 * kv.zeta1 * kv.omega1
+    e_x2, e_v2, e_h = _unit(n, X2), _unit(n, V2), _unit(n, H)
 
     def contact(s):
-        # relative acceleration term per unit impact mass: f = w1^2 (s y - h) s + c1/m (v2 - v1)
-        # force on the impact mass is -m f, on the main mass +m f.
-        f = jnp.zeros(n)
-        f = f.at[X2].set(w1sq).at[X1].set(-w1sq).at[H].set(-s * w1sq)
-        f = f.at[V2].set(c1m).at[V1].set(-c1m)
-        return free.at[V1].add(mu * f).at[V2].add(-f)
+        # relative acceleration per unit impact mass, f = w1^2 (s delta) + c1/m (v2 - v1):
+        # the impact mass gets -f, the structure m f distributed by b
+        f = w1sq * (e_x2 - c_x1 - s * e_h) + c1m * (e_v2 - c_v1)
+        return free + jnp.outer(b, f) - jnp.outer(e_v2, f)
 
     A = jnp.stack([free, contact(1.0), contact(-1.0)])
 
     def wall_pieces(s):
-        delta = jnp.zeros(n).at[X2].set(s).at[X1].set(-s).at[H].set(-1.0)
+        delta = s * (e_x2 - c_x1) - e_h
         if clamped:
-            rate = jnp.zeros(n).at[V2].set(s).at[V1].set(-s)
-            g = delta + (c1m / w1sq) * rate  # (k1 delta + c1 delta') / k1
-            return jnp.stack([delta, g])
+            g_ = delta + (c1m / w1sq) * s * (e_v2 - c_v1)  # (k1 delta + c1 delta') / k1
+            return jnp.stack([delta, g_])
         return jnp.stack([delta, delta])
 
     pr, pl = wall_pieces(1.0), wall_pieces(-1.0)
     dummy = jnp.stack([_unit(n, X1), _unit(n, X1)])
-    pieces = jnp.stack(
-        [jnp.stack([pr, pl]), jnp.stack([pr, dummy]), jnp.stack([pl, dummy])]
-    )
+    pieces = jnp.stack([jnp.stack([pr, pl]), jnp.stack([pr, dummy]), jnp.stack([pl, dummy])])
     sign = jnp.array([[-1.0, -1.0], [1.0, 1.0], [1.0, 1.0]])
     valid = jnp.array([[True, True], [True, False], [True, False]])
-    eye = jnp.eye(n)
     if restitution:
         target = jnp.array([[FREE, FREE], [FREE, FREE], [FREE, FREE]])
-        reset = jnp.broadcast_to(restitution_matrix(mu, law.alpha, n), (3, 2, n, n))
+        R = impulse_reset(e_v2 - c_v1, g - e_v2 / scene.m, scene.damper.contact.alpha)
+        reset = jnp.broadcast_to(R, (3, 2, n, n))
     else:
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
-        reset = jnp.broadcast_to(eye, (3, 2, n, n))
+        reset = jnp.broadcast_to(jnp.eye(n), (3, 2, n, n))
+    return LinearModel(A=A, pieces=pieces, sign=sign, valid=valid, target=target, reset=reset, z0=z0,
+                       k1_over_m=w1sq, c1_over_m=c1m, m=scene.m, c_x1=c_x1, c_v1=c_v1,
+                       forced=isinstance(scene.forcing, Harmonic), restitution=restitution, **fields)
 
+
+def linear_model(scene: Scene) -> LinearModel:
+    """Assemble the regime matrices and switching functions of a piecewise-linear scene."""
+    if scene.is_beam:
+        from ._beam_model import beam_linear_model
+
+        return beam_linear_model(scene)
+    _contact_law(scene)
+    forcing = scene.forcing
+    forced = isinstance(forcing, Harmonic)
+    n = 7 if forced else 5
+    st, dm = scene.structure, scene.damper
+    w, z = st.omega, st.zeta
+    free = jnp.zeros((n, n))
+    free = free.at[X1, V1].set(1.0).at[V1, X1].set(-(w**2)).at[V1, V1].set(-2.0 * z * w)
+    if forced:
+        free = free.at[V1, U].set(1.0)
+        free = free.at[U, W].set(-forcing.Omega).at[W, U].set(forcing.Omega)
     z0 = jnp.zeros(n).at[jnp.arange(4)].set(scene.initial.as_array()).at[H].set(0.5 * dm.d)
+    P = jnp.zeros((n, n))
     if forced:
         amp = forcing.F / st.M
         z0 = z0.at[U].set(amp * jnp.cos(forcing.phase)).at[W].set(amp * jnp.sin(forcing.phase))
-    return LinearModel(
-        A=A,
-        pieces=pieces,
-        sign=sign,
-        valid=valid,
-        target=target,
-        reset=reset,
-        z0=z0,
-        k1_over_m=w1sq,
-        c1_over_m=c1m,
-        M=st.M,
-        m=scene.m,
-        omega=w,
-        c=st.c,
-        forced=forced,
-        restitution=restitution,
+        P = P.at[V1, U].set(st.M)
+    c_x1, c_v1 = _unit(n, X1), _unit(n, V1)
+    return assemble(
+        scene, free, c_x1, c_v1, b=dm.mu * c_v1, g=c_v1 / st.M, z0=z0,
+        c_tip=c_x1,
+        Q_energy=jnp.zeros((n, n)).at[X1, X1].set(st.M * w**2).at[V1, V1].set(st.M),
+        Q_diss=jnp.zeros((n, n)).at[V1, V1].set(st.c),
+        P_ext=P,
+        omega_max=w,
+        mu_eff=dm.mu,
     )
 
 
 def mechanical_energy(model: LinearModel, z, regime):
     """Structural energy, impact-mass kinetic energy and contact potential energy at `z`."""
-    M, m = model.M, model.m
-    e_struct = 0.5 * M * (z[..., V1] ** 2 + model.omega**2 * z[..., X1] ** 2)
+    m = model.m
+    e_struct = 0.5 * jnp.einsum("...i,ij,...j->...", z, model.Q_energy, z)
     ke2 = 0.5 * m * z[..., V2] ** 2
     s = jnp.asarray(WALL_SIGN)[regime]
-    delta = s * (z[..., X2] - z[..., X1]) - z[..., H]
+    delta = s * (z[..., X2] - z @ model.c_x1) - z[..., H]
     pe = jnp.where(regime == FREE, 0.0, 0.5 * m * model.k1_over_m * delta**2)
     return e_struct, ke2, pe
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Callable
 
 import equinox as eqx
@@ -160,6 +161,13 @@ class OptimiseResult:
     converged: bool
     reason: str
     history: list
+    gradient_check: "GradientCheck | None" = None
+
+
+class RoughGradientWarning(UserWarning):
+    """The objective's AD gradient disagrees with its finite differences at the start point:
+    over many impacts the objective is rough and its exact derivative describes only the local
+    wiggle (see `check_gradient`, `smoothed_objective`)."""
 
 
 def optimise(
@@ -173,6 +181,7 @@ def optimise(
     xtol: float = 1e-11,
     ftol: float = 0.0,
     progress: Callable | None = None,
+    on_rough: str = "warn",
 ) -> OptimiseResult:
     """Minimise `fn(params)` over a dict of scalar parameters with an optax optimiser.
 
@@ -189,7 +198,17 @@ def optimise(
       stopping rule.
     - `progress`: called as `progress(step, value)` after each step (the CLI shows it; the core
       never prints).
+    - `on_rough`: before the first step the AD gradient is compared with finite differences at
+      two scales (`check_gradient`, four evaluations per parameter). If they disagree the
+      objective is too rough for a gradient method (a long horizon over many impacts):
+      `"warn"` (default) issues a `RoughGradientWarning` and goes on, `"raise"` raises it as an
+      error, `"ignore"` skips the check. Objectives from `smoothed_objective` are not checked:
+      their gradient is Stein's, the derivative of the smoothed function, which finite
+      differences of the quadrature do not reproduce on small steps. The check's result is
+      `OptimiseResult.gradient_check`.
     """
+    if on_rough not in ("warn", "raise", "ignore"):
+        raise ValueError(f"`on_rough` must be 'warn', 'raise' or 'ignore', but is {on_rough!r}")
     bounds = bounds or {}
     names = list(params)
     lims = {n: bounds.get(n, (None, None)) for n in names}
@@ -198,12 +217,32 @@ def optimise(
         if (lo is not None and not v > lo) or (hi is not None and not v < hi):
             raise ValueError(f"Start value of `{n}` ({v}) must lie strictly inside its bounds {lims[n]}.")
     u0 = {n: _to_unconstrained(jnp.asarray(params[n], jnp.float64), *lims[n]) for n in names}
+    chk = None
+    if on_rough != "ignore" and not getattr(fn, "_jd_smoothed", False):
+        chk = check_gradient(fn, {n: float(params[n]) for n in names})
+        if not chk.informative:
+            msg = (f"The gradient of the objective is not informative at the start point: AD {chk.ad} "
+                   f"against finite differences {chk.fd_coarse} (relative step 1e-3) and {chk.fd_fine} (1e-4), "
+                   f"disagreement {chk.worst:.2g}. The objective is rough on scales below any useful step "
+                   "(typically a horizon over many impacts). Shorten the horizon, or optimise "
+                   "jd.smoothed_objective(fn, sigma) with optax.adam; on_rough='ignore' silences this.")
+            if on_rough == "raise":
+                raise RoughGradientWarning(msg)
+            warnings.warn(msg, RoughGradientWarning, stacklevel=2)
 
     def f_u(u):
         return fn({n: _to_constrained(u[n], *lims[n]) for n in names})
 
     opt = optax.lbfgs() if optimiser is None else optimiser
-    value_and_grad = optax.value_and_grad_from_state(f_u)
+    u, state = u0, opt.init(u0)
+    # line-search optimisers (L-BFGS) keep the last value and gradient in their state: reuse them
+    if optax.tree.get_all_with_path(state, "value"):
+        value_and_grad = optax.value_and_grad_from_state(f_u)
+    else:
+        _vg = jax.value_and_grad(f_u)
+
+        def value_and_grad(u, state):
+            return _vg(u)
 
     @eqx.filter_jit
     def step(u, state):
@@ -213,7 +252,6 @@ def optimise(
         gnorm = optax.tree.norm(grad)
         return u, state, value, gnorm
 
-    u, state = u0, opt.init(u0)
     history = []
     start = None
     reason, converged = f"max_steps={max_steps} reached", False
@@ -247,7 +285,7 @@ def optimise(
             break
         prev = value
     optimum = {n: float(_to_constrained(u[n], *lims[n])) for n in names}
-    return OptimiseResult(optimum, start, float(fn(optimum)), len(history), converged, reason, history)
+    return OptimiseResult(optimum, start, float(fn(optimum)), len(history), converged, reason, history, chk)
 
 
 # ---------------------------------------------------------------- long horizons
@@ -305,11 +343,17 @@ def ensemble_objective(scene, objective="rms", route=None, *, vary="v10", spread
     return f
 
 
-def smoothed_objective(fn, sigma: dict, order: int = 8):
+def smoothed_objective(fn, sigma: dict, order: int = 8, relative: bool = False):
     r"""Remedy for rough objectives: $f_\sigma(\theta) = E[f(\theta + \sigma\odot\xi)]$,
     $\xi \sim N(0, I)$, over the parameters named in `sigma` (absolute widths), by a product
     Gauss-Hermite rule of `order` nodes per parameter (one vmap), and its gradient by Stein's
     identity, $\nabla f_\sigma = E[f(\theta + \sigma\odot\xi)\,\xi]/\sigma$.
+
+    With `relative=True` the smoothing is multiplicative (log-normal), $\theta e^{\sigma\xi}$:
+    `sigma` is then a relative width, the nodes never change the sign of a positive parameter
+    (a clearance), and the width follows the parameter, which suits objectives that are rough
+    on a scale proportional to it (the clearance study). The gradient is Stein's in
+    $\log\theta$, divided by $\theta$.
 
     The gradient uses values only. The exact derivative of a rough function is a sum of spikes
     (the impact sequence rearranging), and averaging such derivatives over an ensemble keeps the
@@ -330,7 +374,7 @@ def smoothed_objective(fn, sigma: dict, order: int = 8):
         def at(node):
             shifted = dict(params)
             for i, n in enumerate(names):
-                shifted[n] = params[n] + sig[i] * node[i]
+                shifted[n] = params[n] * jnp.exp(sig[i] * node[i]) if relative else params[n] + sig[i] * node[i]
             return fn(shifted)
 
         return jax.vmap(at)(nodes)
@@ -344,7 +388,8 @@ def smoothed_objective(fn, sigma: dict, order: int = 8):
         (params,), (dparams,) = primals, tangents
         vals = jax.lax.stop_gradient(values(params))
         value = jnp.sum(weights * vals)
-        grad = {n: jnp.sum(weights * vals * nodes[:, i]) / sig[i] for i, n in enumerate(names)}
+        grad = {n: jnp.sum(weights * vals * nodes[:, i]) / (sig[i] * (params[n] if relative else 1.0))
+                for i, n in enumerate(names)}
         # parameters that are not smoothed keep their exact derivative
         others = {k: v for k, v in params.items() if k not in names}
         if others:
@@ -354,4 +399,8 @@ def smoothed_objective(fn, sigma: dict, order: int = 8):
             d_other = 0.0
         return value, sum(grad[n] * dparams[n] for n in names) + d_other
 
-    return f
+    def smoothed(params):
+        return f(params)
+
+    smoothed._jd_smoothed = True  # `optimise` skips its finite-difference check (see there)
+    return smoothed

@@ -11,6 +11,7 @@ import abc
 from collections.abc import Callable
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ._contact import AbstractContactLaw, KelvinVoigt
@@ -162,13 +163,162 @@ class InitialState(eqx.Module):
         return jnp.stack([self.x1, self.v1, self.x2, self.v2])
 
 
+class CantileverBeam(eqx.Module):
+    r"""Uniform Euler-Bernoulli cantilever, clamped at $x = 0$ and free at $x = l$ (Section 4),
+    reduced to its first `modes` bending modes by the assumed-mode method (Eqs. 32-33; the mode
+    shapes and their stable form are in `jaxdamper._beam`).
+
+    **Arguments:**
+    - `l` (m), `rho` (kg/m^3), `E` (Pa), `S` (m^2), `I` (m^4): length, density, Young's modulus,
+      cross-section area and second moment of area, each > 0.
+    - `zeta`: modal damping ratio, in [0, 1): one value for every mode, or one per mode.
+    - `modes`: the number of modes kept, or `"auto"` (default): the modes below three times
+      the band the scene needs (the contact frequency $\sqrt{k_1/m}$, the forcing frequency,
+      the first mode), resolved when the `Scene` is built.
+    - `phi_dot`: base rotation rate of Eq. 29 in rad/s (default 0: the paper's "halted state");
+      `hub`: hub radius $a$ of Eq. 29 in m. The centrifugal stiffening is then a constant modal
+      stiffness matrix (`_beam.rotation_stiffness`).
+    """
+
+    l: jnp.ndarray
+    rho: jnp.ndarray
+    E: jnp.ndarray
+    S: jnp.ndarray
+    I: jnp.ndarray
+    zeta: jnp.ndarray
+    phi_dot: jnp.ndarray
+    hub: jnp.ndarray
+    modes: int | str = eqx.field(static=True)
+    rotating: bool = eqx.field(static=True)
+
+    def __init__(self, l, rho, E, S, I, zeta=0.0, modes="auto", phi_dot=0.0, hub=0.0):
+        self.l = as_float("l", l)
+        self.rho = as_float("rho", rho)
+        self.E = as_float("E", E)
+        self.S = as_float("S", S)
+        self.I = as_float("I", I)
+        self.zeta = jnp.asarray(zeta, dtype=jnp.float64)
+        self.phi_dot = as_float("phi_dot", phi_dot)
+        self.hub = as_float("hub", hub)
+        if modes != "auto":
+            if isinstance(modes, bool) or not isinstance(modes, int) or modes < 1:
+                raise ValueError(f"Argument `modes` must be 'auto' or an integer >= 1, but is {modes!r}.")
+        self.modes = modes
+        from ._validate import _concrete
+
+        pd = _concrete(self.phi_dot)
+        self.rotating = pd is None or pd != 0.0  # a traced rate keeps the term
+
+    def __check_init__(self):
+        for name, unit in (("l", " m"), ("rho", " kg/m^3"), ("E", " Pa"), ("S", " m^2"), ("I", " m^4")):
+            check_range(name, getattr(self, name), lo=0.0, lo_open=True, unit=unit)
+        if self.zeta.ndim > 1:
+            raise ValueError(f"Argument `zeta` must be a number or a list of one per mode, but has shape {self.zeta.shape}.")
+        if not isinstance(self.zeta, jax.core.Tracer):
+            import numpy as _np
+
+            zc = _np.asarray(self.zeta)
+            if not (_np.all(_np.isfinite(zc)) and _np.all(zc >= 0) and _np.all(zc < 1)):
+                raise ValueError(f"Argument `zeta` must be in [0, 1) for every mode, but is {zc.tolist()}.")
+            if self.modes != "auto" and zc.ndim == 1 and zc.shape[0] != self.modes:
+                raise ValueError(f"Argument `zeta` has {zc.shape[0]} values for {self.modes} modes.")
+        check_range("phi_dot", self.phi_dot)
+        check_range("hub", self.hub, lo=0.0, unit=" m")
+
+    @property
+    def n_modes(self) -> int:
+        if self.modes == "auto":
+            raise ValueError("The number of modes is resolved when the Scene is built (modes='auto').")
+        return int(self.modes)
+
+    @property
+    def beta(self):
+        """Roots $k_i l$ of the frequency equation, as a numpy array (static)."""
+        from ._beam import frequency_roots
+
+        return frequency_roots(self.n_modes)
+
+    @property
+    def omega(self):
+        """Natural frequencies of the bare beam in rad/s (without rotation)."""
+        from ._beam import natural_frequencies
+
+        return natural_frequencies(self.beta, self.l, self.rho, self.E, self.S, self.I)
+
+    @property
+    def modal_mass(self):
+        r"""$\int_0^l \rho S\psi_i^2 dx = \rho S l$ for every mode (the shapes' normalisation)."""
+        return self.rho * self.S * self.l
+
+    @property
+    def zetas(self):
+        return jnp.broadcast_to(self.zeta, (self.n_modes,))
+
+    def with_modes(self, n: int) -> "CantileverBeam":
+        return CantileverBeam(self.l, self.rho, self.E, self.S, self.I, self.zeta, int(n), self.phi_dot, self.hub)
+
+
+class BeamDamper(eqx.Module):
+    r"""An impact mass of `m` kg at `x0` m from the clamped end of a beam, in a clearance `d`
+    (the paper's $\Delta$), with a contact law (`KelvinVoigt(omega1, zeta1)` with
+    $\omega_1 = \sqrt{K_I/m}$, $\zeta_1 = C_I/(2\sqrt{K_I m})$; `KelvinVoigt.from_stiffness(K_I, C_I, m)`
+    builds it from Table 1's constants). The walls sit at $y = \pm d/2$ with
+    $y = V - W(x_0)$ (the paper's Cases I-II put them at $W - V = 0$ and $\Delta$: the same
+    clearance, shifted by $d/2$)."""
+
+    m: jnp.ndarray
+    x0: jnp.ndarray
+    d: jnp.ndarray
+    contact: AbstractContactLaw
+
+    def __init__(self, m, x0, d, contact=None):
+        self.m = as_float("m", m)
+        self.x0 = as_float("x0", x0)
+        self.d = as_float("d", d)
+        self.contact = KelvinVoigt(omega1=1.0, zeta1=0.0) if contact is None else contact
+
+    def __check_init__(self):
+        check_range("m", self.m, lo=0.0, lo_open=True, unit=" kg")
+        check_range("x0", self.x0, lo=0.0, unit=" m")
+        check_range("d", self.d, lo=0.0, unit=" m")
+        if not isinstance(self.contact, AbstractContactLaw):
+            raise TypeError(f"Argument `contact` must be a contact law, but is {type(self.contact).__name__}.")
+
+
+class BeamInitial(eqx.Module):
+    r"""Initial state of a beam scene: an impulse `P` (N s) at `at` (m from the clamp; default
+    the tip), an initial static deflection with tip value `tip` (m) under a tip load, and the
+    impact mass's displacement `y0` (m) and velocity `ydot0` (m/s) relative to the beam at
+    $x_0$ (both 0: released together with the beam)."""
+
+    P: jnp.ndarray
+    at: jnp.ndarray | None
+    tip: jnp.ndarray
+    y0: jnp.ndarray
+    ydot0: jnp.ndarray
+
+    def __init__(self, P=0.0, at=None, tip=0.0, y0=0.0, ydot0=0.0):
+        self.P = as_float("P", P)
+        self.at = None if at is None else as_float("at", at)
+        self.tip = as_float("tip", tip)
+        self.y0 = as_float("y0", y0)
+        self.ydot0 = as_float("ydot0", ydot0)
+
+    def __check_init__(self):
+        for name in ("P", "tip", "y0", "ydot0"):
+            check_range(name, getattr(self, name))
+        if self.at is not None:
+            check_range("at", self.at, lo=0.0, unit=" m")
+
+
 class Scene(eqx.Module):
     """Everything a simulation needs: structure, damper, forcing, initial state and horizon.
 
     **Arguments:**
-    - `structure`: an `SDOF`.
-    - `damper`: an `ImpactDamper`.
-    - `initial`: an `InitialState`.
+    - `structure`: an `SDOF`, or a `CantileverBeam` (then `damper` is a `BeamDamper` and
+      `initial` a `BeamInitial`; the beam's `modes="auto"` is resolved here).
+    - `damper`: an `ImpactDamper` (or `BeamDamper`).
+    - `initial`: an `InitialState` (or `BeamInitial`).
     - `t1`: horizon in s, > 0 (the simulation covers [0, t1]).
     - `forcing`: `NoForcing()` (default), `Harmonic(...)` or `TimeFunction(...)`.
 
@@ -182,33 +332,54 @@ class Scene(eqx.Module):
         ... )
     """
 
-    structure: SDOF
-    damper: ImpactDamper
-    initial: InitialState
+    structure: SDOF | CantileverBeam
+    damper: ImpactDamper | BeamDamper
+    initial: InitialState | BeamInitial
     t1: jnp.ndarray
     forcing: AbstractForcing
 
     def __init__(self, structure, damper, initial, t1, forcing=None):
+        self.forcing = NoForcing() if forcing is None else forcing
+        if isinstance(structure, CantileverBeam) and structure.modes == "auto" and isinstance(damper, BeamDamper):
+            structure = structure.with_modes(_auto_modes(structure, damper, self.forcing))
         self.structure = structure
         self.damper = damper
         self.initial = initial
         self.t1 = as_float("t1", t1)
-        self.forcing = NoForcing() if forcing is None else forcing
+
+    @property
+    def is_beam(self) -> bool:
+        return isinstance(self.structure, CantileverBeam)
 
     def __check_init__(self):
         check_range("t1", self.t1, lo=0.0, lo_open=True, unit=" s")
-        if not isinstance(self.structure, SDOF):
-            raise TypeError(
-                f"Argument `structure` must be an SDOF, but is {type(self.structure).__name__}."
-            )
-        if not isinstance(self.damper, ImpactDamper):
-            raise TypeError(
-                f"Argument `damper` must be an ImpactDamper, but is {type(self.damper).__name__}."
-            )
-        if not isinstance(self.initial, InitialState):
-            raise TypeError(
-                f"Argument `initial` must be an InitialState, but is {type(self.initial).__name__}."
-            )
+        if isinstance(self.structure, CantileverBeam):
+            for arg, cls in (("damper", BeamDamper), ("initial", BeamInitial)):
+                if not isinstance(getattr(self, arg), cls):
+                    raise TypeError(f"On a CantileverBeam, argument `{arg}` must be a {cls.__name__}, "
+                                    f"but is {type(getattr(self, arg)).__name__}.")
+            from ._validate import _concrete
+
+            lv, x0 = _concrete(self.structure.l), _concrete(self.damper.x0)
+            if lv is not None and x0 is not None and not float(x0) <= float(lv):
+                raise ValueError(f"Argument `x0` must be in [0, l] = [0, {float(lv)}] m, but is {float(x0)}.")
+            at = self.initial.at
+            if at is not None and lv is not None and _concrete(at) is not None and not float(at) <= float(lv):
+                raise ValueError(f"Argument `at` (impulse position) must be in [0, l] = [0, {float(lv)}] m, "
+                                 f"but is {float(at)}.")
+        else:
+            if not isinstance(self.structure, SDOF):
+                raise TypeError(
+                    f"Argument `structure` must be an SDOF or a CantileverBeam, but is {type(self.structure).__name__}."
+                )
+            if not isinstance(self.damper, ImpactDamper):
+                raise TypeError(
+                    f"Argument `damper` must be an ImpactDamper, but is {type(self.damper).__name__}."
+                )
+            if not isinstance(self.initial, InitialState):
+                raise TypeError(
+                    f"Argument `initial` must be an InitialState, but is {type(self.initial).__name__}."
+                )
         if not isinstance(self.forcing, AbstractForcing):
             raise TypeError(
                 "Argument `forcing` must be NoForcing, Harmonic or TimeFunction, "
@@ -218,4 +389,25 @@ class Scene(eqx.Module):
     @property
     def m(self):
         """The impact mass in kg."""
+        if isinstance(self.damper, BeamDamper):
+            return self.damper.m
         return self.damper.mu * self.structure.M
+
+
+def _auto_modes(beam: CantileverBeam, damper: BeamDamper, forcing) -> int:
+    """Modes below three times the band: contact frequency, forcing frequency, first mode."""
+    from ._beam import frequency_roots, modes_for_band, natural_frequencies
+    from ._contact import Clamped
+    from ._validate import _concrete
+
+    w1 = float(natural_frequencies(frequency_roots(1), *(float(_concrete(getattr(beam, k)))
+                                                         for k in ("l", "rho", "E", "S", "I")))[0])
+    band = w1
+    law = damper.contact.law if isinstance(damper.contact, Clamped) else damper.contact
+    if hasattr(law, "omega1"):
+        band = max(band, float(_concrete(law.omega1)))
+    elif hasattr(law, "K"):  # Hunt-Crossley: linearised scale unknown; keep the first modes only
+        band = max(band, 3 * w1)
+    if isinstance(forcing, Harmonic):
+        band = max(band, float(_concrete(forcing.Omega)))
+    return modes_for_band(band, *(float(_concrete(getattr(beam, k))) for k in ("l", "rho", "E", "S", "I")))

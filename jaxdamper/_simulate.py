@@ -25,14 +25,24 @@ def default_route(scene: Scene) -> AbstractRoute:
 def _checked(scene: Scene) -> Scene:
     """Repeat the construction-time range checks for values that were traced under jit."""
     dm = scene.damper
-    checks = [
-        (lambda s: s.structure.M, "M", dict(lo=0.0, lo_open=True)),
-        (lambda s: s.structure.omega, "omega", dict(lo=0.0, lo_open=True)),
-        (lambda s: s.structure.zeta, "zeta", dict(lo=0.0, hi=1.0, hi_open=True)),
-        (lambda s: s.damper.mu, "mu", dict(lo=0.0, lo_open=True)),
-        (lambda s: s.damper.d, "d", dict(lo=0.0)),
-        (lambda s: s.t1, "t1", dict(lo=0.0, lo_open=True)),
-    ]
+    if scene.is_beam:
+        checks = [(lambda s, k=k: getattr(s.structure, k), k, dict(lo=0.0, lo_open=True))
+                  for k in ("l", "rho", "E", "S", "I")]
+        checks += [
+            (lambda s: s.damper.m, "m", dict(lo=0.0, lo_open=True)),
+            (lambda s: s.damper.x0, "x0", dict(lo=0.0)),
+            (lambda s: s.damper.d, "d", dict(lo=0.0)),
+            (lambda s: s.t1, "t1", dict(lo=0.0, lo_open=True)),
+        ]
+    else:
+        checks = [
+            (lambda s: s.structure.M, "M", dict(lo=0.0, lo_open=True)),
+            (lambda s: s.structure.omega, "omega", dict(lo=0.0, lo_open=True)),
+            (lambda s: s.structure.zeta, "zeta", dict(lo=0.0, hi=1.0, hi_open=True)),
+            (lambda s: s.damper.mu, "mu", dict(lo=0.0, lo_open=True)),
+            (lambda s: s.damper.d, "d", dict(lo=0.0)),
+            (lambda s: s.t1, "t1", dict(lo=0.0, lo_open=True)),
+        ]
     law = dm.contact
     inner = getattr(law, "law", law)
     for name in ("omega1", "zeta1", "alpha", "K", "chi"):
@@ -82,7 +92,7 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
         )
     reason = route.supports(scene)
     if reason is not None:
-        raise NotImplementedError(reason + "; use route=Hybrid(...).")
+        raise NotImplementedError(reason + ("" if scene.is_beam else "; use route=Hybrid(...)."))
     if isinstance(route, Exact) and not route.linear and is_linear(scene):
         route = dataclasses.replace(route, linear=True)  # decided here, where d is concrete
     if ts is None:

@@ -86,6 +86,9 @@ class Impacts(eqx.Module):
 class Trajectory(eqx.Module):
     r"""Saved states at `ts`, the impacts and the energy account.
 
+    On a beam, `x1`/`v1` are the beam's displacement and velocity at the damper, $W(x_0)$,
+    and `tip` the tip displacement $W(l)$.
+
     `rms_x1` and `energy_integral` are exact integrals over [0, t1] on the exact route (and
     quadratures of the ODE on the others), not sample averages. `int_energy_ts` is the running
     integral of the structural energy, $\int_0^t E\,dt$, at the save times.
@@ -103,10 +106,22 @@ class Trajectory(eqx.Module):
     t1: jnp.ndarray
     n_events: jnp.ndarray
     int_energy_ts: jnp.ndarray
+    x_tip: jnp.ndarray | None = None
+    int_tip_sq: jnp.ndarray | None = None
 
     @property
     def y(self):
         return self.x2 - self.x1
+
+    @property
+    def tip(self):
+        """The output displacement: a beam's tip, $x_1$ on an SDOF structure."""
+        return self.x1 if self.x_tip is None else self.x_tip
+
+    @property
+    def rms_tip(self):
+        r"""RMS of the output displacement over [0, t1] (a beam's tip; $x_1$ on an SDOF)."""
+        return self.rms_x1 if self.int_tip_sq is None else jnp.sqrt(self.int_tip_sq / self.t1)
 
     @property
     def rms_x1(self):

@@ -134,15 +134,32 @@ def cmd_optimise(args):
     bounds.update(_parse_bounds(args.bounds))
     route = _routes(args.method, scene, args.eps, args.rtol, args.atol)
     fn = O.objective_fn(scene, args.objective, route)
-    opt = optax.adam(args.lr) if args.optimiser == "adam" else optax.lbfgs()
+    optimiser = args.optimiser
+    if args.smooth is not None:
+        if not args.smooth > 0:
+            raise ValueError(f"--smooth: the relative smoothing width must be > 0, but is {args.smooth}")
+        fn = O.smoothed_objective(fn, {n: args.smooth for n in names}, relative=True)
+        optimiser = "adam" if optimiser is None else optimiser  # Stein gradients do not suit a line search
+    opt = optax.adam(args.lr) if optimiser == "adam" else optax.lbfgs()
     progress = None
     if not args.json and not args.quiet:
         progress = lambda k, v: print(f"  step {k:4d}  {args.objective} = {v:.8g}", file=sys.stderr)  # noqa: E731
-    res = O.optimise(fn, O.get_params(scene, names), optimiser=opt, bounds=bounds, max_steps=args.steps,
-                     progress=progress)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", O.RoughGradientWarning)
+        res = O.optimise(fn, O.get_params(scene, names), optimiser=opt, bounds=bounds, max_steps=args.steps,
+                         progress=progress, on_rough=args.on_rough)
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    chk = res.gradient_check
     out = {"objective": args.objective, "optimum": res.optimum, "objective_start": res.value_start,
            "objective_end": res.value_end, "steps": res.steps, "converged": res.converged,
-           "reason": res.reason, "history": res.history}
+           "reason": res.reason, "history": res.history,
+           "gradient_check": None if chk is None else {"informative": chk.informative, "worst": chk.worst,
+                                                        "ad": chk.ad, "fd_1e-3": chk.fd_coarse,
+                                                        "fd_1e-4": chk.fd_fine},
+           "smoothed": args.smooth}
     if args.json:
         print(json.dumps(out))
     else:
@@ -203,7 +220,12 @@ def build_parser():
     o.add_argument("scene", help="scene file (JSON)")
     o.add_argument("--params", required=True, help="comma-separated names, e.g. zeta1,x20,d")
     o.add_argument("--objective", default="rms", help="rms | energy-integral | final-energy | slow-mode")
-    o.add_argument("--optimiser", choices=["lbfgs", "adam"], default="lbfgs")
+    o.add_argument("--optimiser", choices=["lbfgs", "adam"], default=None,
+                   help="default lbfgs; adam with --smooth")
+    o.add_argument("--smooth", type=float, default=None, metavar="REL",
+                   help="optimise the log-normally smoothed objective, relative width REL (long horizons)")
+    o.add_argument("--on-rough", choices=["warn", "raise", "ignore"], default="warn",
+                   help="what a gradient that disagrees with finite differences at the start gets")
     o.add_argument("--lr", type=float, default=1e-2, help="Adam learning rate")
     o.add_argument("--steps", type=int, default=50, help="maximum optimiser steps")
     o.add_argument("--bounds", default="", help="name:lo:hi,... (zeta1, d, mu, omega1 >= 0 by default)")
@@ -235,7 +257,7 @@ def main(argv=None):
         return 2
     try:
         return args.func(args)
-    except (ValueError, TypeError, NotImplementedError) as err:
+    except (ValueError, TypeError, NotImplementedError, UserWarning) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except Exception as err:  # equinox runtime errors (step limits, overflow) carry our message

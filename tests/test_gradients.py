@@ -214,3 +214,34 @@ def test_smoothed_objective_gradient_is_stein_exact_for_polynomials():
     assert abs(float(v) - (a**3 + 3 * sa**2 * a + a * (b**2 + sb**2))) < 1e-13
     assert abs(float(grad["a"]) - (3 * a**2 + 3 * sa**2 + b**2 + sb**2)) < 1e-12
     assert abs(float(grad["b"]) - 2 * a * b) < 1e-12
+
+
+def test_rough_objective_is_flagged_and_smoothing_finds_the_sweep_minimum(ref5):
+    """Over 5 periods the reference scene's RMS is rough in d away from its nominal clearance:
+    at d = 2 d0 AD and finite differences disagree, so `optimise` refuses (on_rough='raise')
+    or warns. The remedy: Adam on the log-normally smoothed RMS (relative width 0.1) climbs down
+    to the minimum of the same smoothed objective, which a sweep places near d = 12.6 d0
+    (measured: Adam reaches 12.4 d0 with a value 0.6% above the best sweep point). The
+    tolerance, 2% on the value, is the sweep's own resolution (its neighbouring points differ by
+    4%); L-BFGS on the raw RMS from the same start stays where it started (measured)."""
+    import optax
+
+    f = jd.objective_fn(ref5, "rms")
+    d0 = float(ref5.damper.d)
+    with pytest.raises(jd.RoughGradientWarning, match="not informative"):
+        jd.optimise(f, {"d": 2 * d0}, on_rough="raise")
+    sm = jd.smoothed_objective(f, {"d": 0.1}, relative=True)
+    res = jd.optimise(sm, {"d": 2 * d0}, optimiser=optax.adam(0.05), bounds={"d": (0.0, None)}, max_steps=40)
+    assert res.gradient_check is None  # Stein gradients are not checked against differences
+    sweep = np.asarray(jax.jit(jax.vmap(lambda d: sm({"d": d})))(jnp.geomspace(8.0, 16.0, 9) * d0))
+    assert res.value_end <= 1.02 * sweep.min(), (res.optimum["d"] / d0, res.value_end, sweep)
+    assert res.value_end < 0.65 * res.value_start
+
+
+def test_relative_smoothing_of_a_power():
+    """Log-normal smoothing of a^2: E[(a e^{s xi})^2] = a^2 e^{2 s^2}; 8 Gauss-Hermite nodes
+    integrate e^{2 s xi} to ~(2s)^16/16! relative, far below round-off at s = 0.1."""
+    g = jd.smoothed_objective(lambda p: p["a"] ** 2, {"a": 0.1}, relative=True)
+    v, grad = jax.value_and_grad(g)({"a": 1.5})
+    assert abs(float(v) - 1.5**2 * math.exp(0.02)) < 1e-13
+    assert abs(float(grad["a"]) - 2 * 1.5 * math.exp(0.02)) < 1e-12

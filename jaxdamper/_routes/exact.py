@@ -26,7 +26,13 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jax.scipy.linalg import expm
+from jax.scipy.linalg import expm as _expm
+
+
+def expm(A):
+    """Matrix exponential with room for long stiff segments: jax's default of 16 squarings
+    returns NaN once the 1-norm passes ~3.5e5 (a beam's fourth mode over a few ms)."""
+    return _expm(A, max_squarings=64)
 
 from .._contact import KelvinVoigt, is_kelvin_voigt_family
 from .._model import (
@@ -103,12 +109,12 @@ def _advance(model, r, g, p, z, tau, dt_grid):
 
 def _grid_steps(model: LinearModel, scene, n_grid):
     """Grid step per regime: 1/n_grid of the shortest period present in that regime."""
-    w = model.omega
+    w = model.omega_max
     fast_free = w
     if model.forced:
         fast_free = jnp.maximum(fast_free, scene.forcing.Omega)
     w1 = jnp.sqrt(model.k1_over_m)
-    mu = scene.damper.mu
+    mu = model.mu_eff
     wn = jnp.sqrt(w**2 + w1**2 * (1.0 + mu))
     beta = jnp.where(w1 > 0, 0.5 * model.c1_over_m * jnp.sqrt(1.0 + mu) / jnp.where(w1 > 0, w1, 1.0), 0.0)
     fast_contact = jnp.maximum(fast_free, wn * (beta + jnp.sqrt(beta**2 + 1.0)))
@@ -517,11 +523,11 @@ class Exact(AbstractRoute):
             external_work=cum["w_ext"],
         )
         total = jax.tree_util.tree_map(jnp.sum, quad)
-        impacts = impacts_from_events(model.restitution, te, zm, zp, rfrom, rto, valid, r0, z0)
+        impacts = impacts_from_events(model.restitution, te, zm, zp, rfrom, rto, valid, r0, z0, model.c_v1)
         return Trajectory(
             ts=ts,
-            x1=zs[:, X1],
-            v1=zs[:, V1],
+            x1=zs @ model.c_x1,
+            v1=zs @ model.c_v1,
             x2=zs[:, 2],
             v2=zs[:, V2],
             impacts=impacts,
@@ -531,6 +537,8 @@ class Exact(AbstractRoute):
             t1=t1,
             n_events=n_ev,
             int_energy_ts=cum["energy"],
+            x_tip=zs @ model.c_tip,
+            int_tip_sq=total["tipsq"],
         )
 
 
@@ -547,22 +555,26 @@ def is_linear(scene) -> bool:
 def _quadratic_integrals(model: LinearModel, G, regime):
     """Integrals over a segment from its Gramian G = int z z^T dt."""
     contact = regime != FREE
-    rel = G[V2, V2] - 2 * G[V1, V2] + G[V1, V1]
+    a = jnp.zeros_like(model.c_v1).at[V2].set(1.0) - model.c_v1  # relative velocity
     out = {
-        "x1sq": G[X1, X1],
-        "energy": 0.5 * model.M * (G[V1, V1] + model.omega**2 * G[X1, X1]),
-        "d_struct": model.c * G[V1, V1],
-        "d_contact": jnp.where(contact, model.m * model.c1_over_m * rel, 0.0),
-        "w_ext": model.M * G[V1, U] if model.forced else jnp.zeros(()),
+        "x1sq": model.c_x1 @ G @ model.c_x1,
+        "tipsq": model.c_tip @ G @ model.c_tip,
+        "energy": 0.5 * jnp.sum(model.Q_energy * G),
+        "d_struct": jnp.sum(model.Q_diss * G),
+        "d_contact": jnp.where(contact, model.m * model.c1_over_m * (a @ G @ a), 0.0),
+        "w_ext": jnp.sum(model.P_ext * G) if model.forced else jnp.zeros(()),
     }
     return out
 
 
-def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid, r0, z0):
+def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid, r0, z0, c_v1=None):
     """Pair the switching events into contacts (entry, then the exit that follows it). A start
-    inside a contact counts as a contact from t = 0."""
-    vrel_m = zm[:, V2] - zm[:, V1]
-    vrel_p = zp[:, V2] - zp[:, V1]
+    inside a contact counts as a contact from t = 0. `c_v1` gives the structure's velocity at
+    the damper (default: state entry 1)."""
+    if c_v1 is None:
+        c_v1 = jnp.zeros(z0.shape[0]).at[V1].set(1.0)
+    vrel_m = zm[:, V2] - zm @ c_v1
+    vrel_p = zp[:, V2] - zp @ c_v1
     wall_of = jnp.asarray([0, 1, -1])
     if restitution:
         nan = jnp.nan
@@ -578,7 +590,7 @@ def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid, r0, z0):
     # prepend the initial state as a pseudo-event entering regime r0 at t = 0
     te = jnp.concatenate([jnp.zeros(1), te])
     vrel_m = jnp.concatenate([jnp.full(1, jnp.nan), vrel_m])
-    vrel_p = jnp.concatenate([(z0[V2] - z0[V1])[None], vrel_p])
+    vrel_p = jnp.concatenate([(z0[V2] - z0 @ c_v1)[None], vrel_p])
     rto = jnp.concatenate([r0[None], rto])
     entry_from_free = jnp.concatenate([r0[None] != FREE, valid & (rfrom == FREE)])
     valid = jnp.concatenate([jnp.ones(1, bool), valid])

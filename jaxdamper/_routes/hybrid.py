@@ -139,6 +139,8 @@ class Hybrid(AbstractRoute):
             raise ValueError("Arguments `max_steps` and `max_segments` must be >= 1.")
 
     def supports(self, scene):
+        if scene.is_beam:
+            return "the hybrid route handles SDOF structures; a beam runs on the exact route (Kelvin-Voigt or restitution contact)"
         return None
 
     def run(self, scene, ts):

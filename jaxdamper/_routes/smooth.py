@@ -46,6 +46,8 @@ class Smooth(AbstractRoute):
             raise ValueError(f"Argument `eps` must be > 0 (a length in m), but is {self.eps}.")
 
     def supports(self, scene):
+        if scene.is_beam:
+            return "the smooth route handles SDOF structures; a beam runs on the exact route"
         if isinstance(scene.damper.contact, Restitution):
             return "the smooth route needs a contact force; the restitution rule has none (use Exact)"
         return None
