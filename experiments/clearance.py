@@ -12,8 +12,10 @@ masses released together at v0 = 1 (x2 = 0), horizon 20 periods; mu = 0.02, 0.05
    for 2, 5, 10, 20 periods; at 20 periods also for the ensemble-averaged objective
    (`jd.ensemble_objective`, v10 +-5%, 16 members: its AD gradient stays spiky) and for the
    Gauss-Hermite smoothed objective (`jd.smoothed_objective`, sigma = 0.1 A0, 8 nodes).
-3. Optimal clearance, naive against remedied: L-BFGS on the 20-period RMS and on its smoothed
-   version, each from three starts, against the dense sweep of the same objective.
+3. Optimal clearance, naive against remedied, from d/A0 = 2, 5, 10: L-BFGS on the 20-period
+   RMS (flagged rough by `optimise`'s start check) and Adam on its log-normally smoothed version
+   (`jd.smoothed_objective(..., {"d": 0.1}, relative=True)`), each against a dense sweep of the
+   same objective over d/A0 in [1, 30].
 
 Writes clearance.json and clearance.png.
 """
@@ -22,11 +24,13 @@ import argparse
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 import jaxdamper as jd
 
@@ -79,19 +83,24 @@ def main(out, quick):
               f"FD(0.03) {chk.fd_fine['d']:+.4g}: informative = {chk.informative}")
 
     # 3. optimal clearance: naive against smoothed, each against its own dense sweep
-    grid = np.linspace(0.5, 6.0, 40 if quick else 120) * a0  # smoothing nodes reach 0.43 A0 below d
+    grid = np.geomspace(1.0, 30.0, 49 if quick else 121) * a0
     sweep_naive = np.asarray(jax.jit(jax.vmap(lambda d: f20({"d": d})))(jnp.asarray(grid)))
+    smooth_rel = jd.smoothed_objective(f20, {"d": 0.1}, order=8, relative=True)  # log-normal, 10%
     grid_s = grid[::4]
-    sweep_s = np.asarray([float(smooth({"d": d})) for d in grid_s])
+    sweep_s = np.asarray(jax.jit(jax.vmap(lambda d: smooth_rel({"d": d})))(jnp.asarray(grid_s)))
     runs = []
-    for start in (1.0, 2.5, 4.0):
-        for name, fn in (("naive", f20), ("smoothed", smooth)):
-            # lower bound 0.5 A0: the smoothing nodes reach 4.3 sigma = 0.43 A0 below d
-            res = jd.optimise(fn, {"d": start * a0}, bounds={"d": (0.5 * a0, None)}, max_steps=15)
+    for start in (2.0, 5.0, 10.0):
+        for name, fn, opt, steps in (("naive L-BFGS", f20, None, 30),
+                                     ("smoothed Adam", smooth_rel, optax.adam(0.05), 60)):
+            t0 = time.perf_counter()
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", jd.RoughGradientWarning)
+                res = jd.optimise(fn, {"d": start * a0}, optimiser=opt, bounds={"d": (0.0, None)}, max_steps=steps)
             runs.append(dict(objective=name, start_over_A0=start, d_over_A0=res.optimum["d"] / a0,
-                             value_over_A0=res.value_end / a0, steps=res.steps, reason=res.reason))
-            print(f"{name:8s} from d/A0 = {start}: d/A0 = {res.optimum['d'] / a0:.3f}, "
-                  f"objective/A0 = {res.value_end / a0:.4f} ({res.reason})")
+                             value_over_A0=res.value_end / a0, steps=res.steps, reason=res.reason,
+                             flagged_rough=bool(caught), seconds=time.perf_counter() - t0))
+            print(f"{name:14s} from d/A0 = {start}: d/A0 = {res.optimum['d'] / a0:.3f}, "
+                  f"objective/A0 = {res.value_end / a0:.4f} ({res.reason}; flagged rough: {bool(caught)})")
     best_naive = dict(d_over_A0=float(grid[np.argmin(sweep_naive)] / a0), value_over_A0=float(sweep_naive.min() / a0))
     best_s = dict(d_over_A0=float(grid_s[np.argmin(sweep_s)] / a0), value_over_A0=float(sweep_s.min() / a0))
     print("dense sweep minima: naive", best_naive, "smoothed", best_s)
@@ -114,13 +123,15 @@ def main(out, quick):
     ax[1].axhline(0.05, color="0.6", ls=":", label="check_gradient rtol")
     ax[1].set_xlabel("horizon (periods)"), ax[1].set_ylabel("AD vs FD disagreement"), ax[1].legend(fontsize=8)
     ax[1].set_title("when dRMS/dd stops being informative")
-    ax[2].plot(grid / a0, sweep_naive / a0, lw=1, label="RMS, 20 periods (sweep)")
-    ax[2].plot(grid_s / a0, sweep_s / a0, "o-", ms=3, lw=1, label="smoothed RMS (sweep)")
+    ax[2].semilogx(grid / a0, sweep_naive / a0, lw=1, label="RMS, 20 periods (sweep)")
+    ax[2].semilogx(grid_s / a0, sweep_s / a0, "o-", ms=3, lw=1, label="smoothed RMS, 10% (sweep)")
     for r in runs:
-        ax[2].plot(r["d_over_A0"], r["value_over_A0"], "x" if r["objective"] == "naive" else "*", ms=9,
-                   color="C3" if r["objective"] == "naive" else "C2")
+        naive = r["objective"].startswith("naive")
+        ax[2].plot(r["start_over_A0"], np.interp(r["start_over_A0"], grid / a0, sweep_naive / a0), "o",
+                   mfc="none", color="0.4", ms=6)
+        ax[2].plot(r["d_over_A0"], r["value_over_A0"], "x" if naive else "*", ms=10, color="C3" if naive else "C2")
     ax[2].set_xlabel("d / A0"), ax[2].set_ylabel("RMS / A0"), ax[2].legend(fontsize=8)
-    ax[2].set_title("L-BFGS optima: naive (x) and smoothed (*)")
+    ax[2].set_title("from starts (o): naive L-BFGS (x), smoothed Adam (*)")
     fig.tight_layout()
     fig.savefig(out / "clearance.png", dpi=110)
     (out / "clearance.json").write_text(json.dumps(

@@ -78,7 +78,7 @@ def beam_linear_model(scene: Scene) -> LinearModel:
     q0 = ini.tip * jnp.asarray(_beam.static_tip_load_coordinates(beta))
     p0 = ini.P * psi_at / Mi
     z0 = jnp.zeros(n).at[qi].set(omega * q0).at[pi].set(p0)
-    z0 = z0.at[X2].set(c_x1 @ z0 + ini.y0).at[V2].set(c_v1 @ z0 + ini.ydot0).at[H].set(0.5 * dm.d)
+    z0 = z0.at[X2].set(c_x1 @ z0 + ini.y0).at[V2].set(ini.v2).at[H].set(0.5 * dm.d)
     P = jnp.zeros((n, n))
     if forced:
         free = free.at[pi, U].set(psil / Mi)  # tip force F cos(Omega t + phase) = u

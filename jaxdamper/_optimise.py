@@ -46,6 +46,11 @@ PARAMETERS: dict[str, Callable] = {
     "x20": lambda s: s.initial.x2,
     "v20": lambda s: s.initial.v2,
     "F": lambda s: s.forcing.F,
+    # beam scenes
+    "x0": lambda s: s.damper.x0,
+    "m": lambda s: s.damper.m,
+    "P": lambda s: s.initial.P,
+    "y0": lambda s: s.initial.y0,
 }
 
 

@@ -287,25 +287,29 @@ class BeamDamper(eqx.Module):
 
 class BeamInitial(eqx.Module):
     r"""Initial state of a beam scene: an impulse `P` (N s) at `at` (m from the clamp; default
-    the tip), an initial static deflection with tip value `tip` (m) under a tip load, and the
-    impact mass's displacement `y0` (m) and velocity `ydot0` (m/s) relative to the beam at
-    $x_0$ (both 0: released together with the beam)."""
+    the tip), an initial static deflection with tip value `tip` (m) under a tip load, the
+    impact mass's displacement `y0` (m) relative to the beam at $x_0$ (0: centred in its
+    clearance) and its absolute velocity `v2` (m/s; 0: at rest).
+
+    An impulse sets the beam's velocity to a delta function at `at`: its modal series does not
+    converge pointwise, so the impact mass is not given "the beam's velocity" at $x_0$ (that
+    would depend on the number of modes); the hammer strikes the beam, the mass is at rest."""
 
     P: jnp.ndarray
     at: jnp.ndarray | None
     tip: jnp.ndarray
     y0: jnp.ndarray
-    ydot0: jnp.ndarray
+    v2: jnp.ndarray
 
-    def __init__(self, P=0.0, at=None, tip=0.0, y0=0.0, ydot0=0.0):
+    def __init__(self, P=0.0, at=None, tip=0.0, y0=0.0, v2=0.0):
         self.P = as_float("P", P)
         self.at = None if at is None else as_float("at", at)
         self.tip = as_float("tip", tip)
         self.y0 = as_float("y0", y0)
-        self.ydot0 = as_float("ydot0", ydot0)
+        self.v2 = as_float("v2", v2)
 
     def __check_init__(self):
-        for name in ("P", "tip", "y0", "ydot0"):
+        for name in ("P", "tip", "y0", "v2"):
             check_range(name, getattr(self, name))
         if self.at is not None:
             check_range("at", self.at, lo=0.0, unit=" m")

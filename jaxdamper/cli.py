@@ -1,4 +1,4 @@
-"""Command line: `jaxdamper simulate | optimise | sensitivity | reproduce` (more arrive with their issues)."""
+"""Command line: `jaxdamper simulate | optimise | sensitivity | modes | reproduce | bench`."""
 
 from __future__ import annotations
 
@@ -82,6 +82,38 @@ def _names(text, flag):
     if not names or bad:
         raise ValueError(f"{flag}: unknown parameter {bad[0] if bad else '(none)'}; known: {', '.join(PARAMETERS)}")
     return names
+
+
+def cmd_modes(args):
+    """Natural frequencies, modal masses and the damper's coupling of a beam scene."""
+    import numpy as np
+
+    import jaxdamper as jd
+
+    scene = jd.io.load_scene(args.scene)
+    if not scene.is_beam:
+        raise ValueError(f"{args.scene}: `modes` needs a cantilever scene (structure.kind = \"cantilever\")")
+    beam = scene.structure
+    n = beam.n_modes if args.n is None else args.n
+    if n < 1:
+        raise ValueError(f"--n: must be >= 1, but is {n}")
+    beam_n = beam.with_modes(n)
+    beta = jd.beam.frequency_roots(n)
+    omega = np.asarray(beam_n.omega)
+    psi0 = np.asarray(jd.beam.mode_shape(beta, float(scene.damper.x0 / beam.l)))
+    Mi = float(beam.modal_mass)
+    out = {"n": n, "modes_in_scene": beam.n_modes, "omega": omega.tolist(), "f_hz": (omega / (2 * np.pi)).tolist(),
+           "beta_l": beta.tolist(), "modal_mass": [Mi] * n, "psi_x0": psi0.tolist(),
+           "mu_eff": (float(scene.damper.m) * psi0**2 / Mi).tolist()}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{n} modes (the scene keeps {beam.n_modes}); modal mass {Mi:.6g} kg each")
+        print("  i   beta_i l      omega (rad/s)    f (Hz)      psi(x0)     mu_eff")
+        for i in range(n):
+            print(f"{i + 1:3d}  {beta[i]:10.6f}  {omega[i]:14.6g}  {omega[i] / (2 * np.pi):10.5g}  "
+                  f"{psi0[i]:+10.6f}  {out['mu_eff'][i]:.4g}")
+    return 0
 
 
 def cmd_sensitivity(args):
@@ -232,6 +264,11 @@ def build_parser():
     o.add_argument("--quiet", action="store_true", help="no progress lines")
     numerics(o)
     o.set_defaults(func=cmd_optimise)
+    mo = sub.add_parser("modes", help="natural frequencies and modal masses of a beam scene")
+    mo.add_argument("scene", help="scene file (JSON) with a cantilever structure")
+    mo.add_argument("--n", type=int, default=None, help="number of modes (default: the scene's)")
+    mo.add_argument("--json", action="store_true", help="print one JSON object")
+    mo.set_defaults(func=cmd_modes)
     g = sub.add_parser("sensitivity", help="gradient of a metric with respect to scene parameters")
     g.add_argument("scene", help="scene file (JSON)")
     g.add_argument("--wrt", required=True, help="comma-separated names, e.g. zeta1,x20,d")

@@ -11,6 +11,19 @@
 Contact laws: `kelvin-voigt` (`omega1`, `zeta1`, or `k1`, `c1`; optional `clamped`),
 `hunt-crossley` (`K`, `chi`, optional `n` = 1.5, `clamped`), `restitution` (`alpha`).
 `forcing` is optional (`{"kind": "none"}` by default). Errors name the key and the range.
+
+A cantilever beam (Section 4; on a beam the force of `forcing` acts at the tip):
+```
+{"structure": {"kind": "cantilever", "l": 0.6, "rho": 2700, "E": 7e10, "S": 3.6e-4, "I": 2.7e-8,
+               "zeta": 0.02, "modes": "auto"},
+ "damper": {"kind": "impact", "m": 2.1e-3, "x0": 0.59, "d": 1e-3,
+            "contact": {"law": "kelvin-voigt", "k1": 0.8e5, "c1": 20.0, "clamped": true}},
+ "initial": {"P": 0.05, "at": 0.6, "tip": 0.0, "y0": 0.0, "v2": 0.0},
+ "t1": 0.2}
+```
+`zeta` is one number or one per mode, `modes` an integer or "auto"; `phi_dot` and `hub` switch
+on the rotating-base term of Eq. 29. On a beam a Kelvin-Voigt contact takes `k1`/`c1` (Table 1's
+K_I, C_I) or `omega1`/`zeta1`; the damper's mass is `m` in kg.
 """
 
 from __future__ import annotations
@@ -76,12 +89,18 @@ def _kind(obj, key, path, choices):
     return v
 
 
-def _contact(c, path):
+def _contact(c, path, m=None):
     law = _kind(c, "law", path, ("kelvin-voigt", "hunt-crossley", "restitution"))
     clamped = c.get("clamped", False)
     if not isinstance(clamped, bool):
         raise SceneFileError(f"{path}.clamped: must be true or false, but is {json.dumps(clamped)}")
     if law == "kelvin-voigt":
+        if m is not None and ("k1" in c or "c1" in c):
+            if "omega1" in c or "zeta1" in c:
+                raise SceneFileError(f"{path}.k1: give either k1, c1 or omega1, zeta1, not both")
+            out = KelvinVoigt.from_stiffness(_num(c, "k1", path, lo=0.0, lo_open=True),
+                                             _num(c, "c1", path, lo=0.0), m)
+            return Clamped(out) if clamped else out
         if "k1" in c or "c1" in c:
             raise SceneFileError(
                 f"{path}.k1: on an SDOF give omega1 and zeta1 (k1, c1 need the impact mass in kg; "
@@ -114,8 +133,10 @@ def scene_from_dict(data: dict) -> Scene:
     unknown = sorted(set(data) - top)
     if unknown:
         raise SceneFileError(f"{unknown[0]}: unknown key (allowed: {', '.join(sorted(top))})")
-    s = _obj(data, "structure", "", {"kind", "M", "omega", "zeta"})
-    _kind(s, "kind", "structure", ("sdof",))
+    s = _obj(data, "structure", "", {"kind", "M", "omega", "zeta", "l", "rho", "E", "S", "I", "modes",
+                                      "phi_dot", "hub"})
+    if _kind(s, "kind", "structure", ("sdof", "cantilever")) == "cantilever":
+        return _beam_scene(data, s)
     structure = SDOF(
         M=_num(s, "M", "structure", lo=0.0, lo_open=True),
         omega=_num(s, "omega", "structure", lo=0.0, lo_open=True),
@@ -133,6 +154,50 @@ def scene_from_dict(data: dict) -> Scene:
     initial = InitialState(**{k: _num(i, k, "initial", default=0.0) for k in ("x1", "v1", "x2", "v2")})
     t1 = _num(data, "t1", "", lo=0.0, lo_open=True)
     f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase"}, required=False)
+    forcing = _forcing(f)
+    return Scene(structure=structure, damper=damper, initial=initial, t1=t1, forcing=forcing)
+
+
+def _beam_scene(data, s) -> Scene:
+    from ._scene import BeamDamper, BeamInitial, CantileverBeam
+
+    for k in s:
+        if k in ("M", "omega"):
+            raise SceneFileError(f"structure.{k}: not a key of a cantilever (give l, rho, E, S, I)")
+    zeta = s.get("zeta", 0.0)
+    if isinstance(zeta, list):
+        for j, z in enumerate(zeta):
+            _num({"zeta": z}, "zeta", f"structure.zeta[{j}]", lo=0.0, hi=1.0, hi_open=True)
+        zeta = [float(z) for z in zeta]
+    else:
+        zeta = _num(s, "zeta", "structure", lo=0.0, hi=1.0, hi_open=True, default=0.0)
+    modes = s.get("modes", "auto")
+    if modes != "auto" and (isinstance(modes, bool) or not isinstance(modes, int) or modes < 1):
+        raise SceneFileError(f"structure.modes: must be \"auto\" or an integer >= 1, but is {json.dumps(modes)}")
+    geo = {k: _num(s, k, "structure", lo=0.0, lo_open=True) for k in ("l", "rho", "E", "S", "I")}
+    try:
+        beam = CantileverBeam(**geo, zeta=zeta, modes=modes, phi_dot=_num(s, "phi_dot", "structure", default=0.0),
+                              hub=_num(s, "hub", "structure", lo=0.0, default=0.0))
+    except ValueError as err:
+        raise SceneFileError(f"structure: {err}") from err
+    dmp = _obj(data, "damper", "", {"kind", "m", "x0", "d", "contact"})
+    _kind(dmp, "kind", "damper", ("impact",))
+    if "mu" in dmp:
+        raise SceneFileError("damper.mu: on a beam give the impact mass m in kg")
+    m = _num(dmp, "m", "damper", lo=0.0, lo_open=True)
+    x0 = _num(dmp, "x0", "damper", lo=0.0, hi=geo["l"])
+    c = _obj(dmp, "contact", "damper", _CONTACT_KEYS)
+    damper = BeamDamper(m, x0, _num(dmp, "d", "damper", lo=0.0), _contact(c, "damper.contact", m=m))
+    i = _obj(data, "initial", "", {"P", "at", "tip", "y0", "v2"}, required=False) or {}
+    at = _num(i, "at", "initial", lo=0.0, hi=geo["l"]) if "at" in i else None
+    initial = BeamInitial(**{k: _num(i, k, "initial", default=0.0) for k in ("P", "tip", "y0", "v2")}, at=at)
+    t1 = _num(data, "t1", "", lo=0.0, lo_open=True)
+    f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase"}, required=False)
+    forcing = _forcing(f)
+    return Scene(beam, damper, initial, t1, forcing)
+
+
+def _forcing(f):
     forcing = NoForcing()
     if f is not None:
         kind = _kind(f, "kind", "forcing", ("none", "harmonic"))
@@ -142,7 +207,7 @@ def scene_from_dict(data: dict) -> Scene:
                 _num(f, "Omega", "forcing", lo=0.0, lo_open=True),
                 _num(f, "phase", "forcing", default=0.0),
             )
-    return Scene(structure=structure, damper=damper, initial=initial, t1=t1, forcing=forcing)
+    return forcing
 
 
 def load_scene(path) -> Scene:
@@ -170,6 +235,22 @@ def scene_to_dict(scene: Scene) -> dict:
         c = {"law": "hunt-crossley", "K": float(inner.K), "chi": float(inner.chi), "n": inner.n, "clamped": clamped}
     else:
         c = {"law": "restitution", "alpha": float(inner.alpha)}
+    if scene.is_beam:
+        b, dm, ini = scene.structure, scene.damper, scene.initial
+        zeta = b.zeta.tolist()
+        out = {
+            "structure": {"kind": "cantilever", **{k: float(getattr(b, k)) for k in ("l", "rho", "E", "S", "I")},
+                          "zeta": zeta, "modes": b.modes, "phi_dot": float(b.phi_dot), "hub": float(b.hub)},
+            "damper": {"kind": "impact", "m": float(dm.m), "x0": float(dm.x0), "d": float(dm.d), "contact": c},
+            "initial": {k: float(getattr(ini, k)) for k in ("P", "tip", "y0", "v2")},
+            "t1": float(scene.t1),
+        }
+        if ini.at is not None:
+            out["initial"]["at"] = float(ini.at)
+        if isinstance(scene.forcing, Harmonic):
+            out["forcing"] = {"kind": "harmonic", "F": float(scene.forcing.F), "Omega": float(scene.forcing.Omega),
+                              "phase": float(scene.forcing.phase)}
+        return out
     out = {
         "structure": {"kind": "sdof", "M": float(scene.structure.M), "omega": float(scene.structure.omega),
                       "zeta": float(scene.structure.zeta)},
@@ -204,4 +285,31 @@ def reference_scene(**overrides) -> Scene:
     top-level entries of `REFERENCE_SCENE` (e.g. `t1=5.0`)."""
     data = json.loads(json.dumps(REFERENCE_SCENE))
     data.update(overrides)
+    return scene_from_dict(data)
+
+
+TABLE1_SCENE = {
+    "name": "table1",
+    "comment": "Section 4, Table 1: aluminium cantilever l = 0.6 m with an impact mass m = 2.1 g at "
+    "x0 = 0.59 m, C_I = 20 N s/m, K_I = 0.8e5 N/m (clamped: the contact never pulls); clearance "
+    "1 mm and modal damping 0.02 are not given by the paper (our choice); an impulse of 0.05 N s "
+    "at the tip, 0.2 s.",
+    "structure": {"kind": "cantilever", "l": 0.6, "rho": 2700.0, "E": 7e10, "S": 3.6e-4, "I": 2.7e-8,
+                  "zeta": 0.02, "modes": "auto"},
+    "damper": {"kind": "impact", "m": 2.1e-3, "x0": 0.59, "d": 1e-3,
+               "contact": {"law": "kelvin-voigt", "k1": 0.8e5, "c1": 20.0, "clamped": True}},
+    "initial": {"P": 0.05},
+    "t1": 0.2,
+}
+
+
+def table1_scene(**overrides) -> Scene:
+    """The Table 1 beam scene (benchmark scene 3); keyword overrides replace top-level entries
+    of `TABLE1_SCENE`; `structure=`/`damper=` dicts are merged into theirs."""
+    data = json.loads(json.dumps(TABLE1_SCENE))
+    for k, v in overrides.items():
+        if k in ("structure", "damper", "initial") and isinstance(v, dict):
+            data[k].update(v)
+        else:
+            data[k] = v
     return scene_from_dict(data)
