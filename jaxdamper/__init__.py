@@ -50,6 +50,7 @@ from ._metrics import (  # noqa: E402
     rms as rms,
     rms_tip as rms_tip,
 )
+from ._sweep import sweep as sweep  # noqa: E402
 from . import _beam as beam  # noqa: E402  (mode shapes, frequency roots)
 from ._beam_model import effective_sdof as effective_sdof  # noqa: E402
 from ._optimise import (  # noqa: E402

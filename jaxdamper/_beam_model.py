@@ -77,6 +77,10 @@ def beam_linear_model(scene: Scene) -> LinearModel:
     psi_at = _beam.mode_shape(beta, at / beam.l)
     q0 = ini.tip * jnp.asarray(_beam.static_tip_load_coordinates(beta))
     p0 = ini.P * psi_at / Mi
+    k = ini.qdot0.shape[0]
+    if k > N:
+        raise ValueError(f"Argument `qdot0` has {k} modal velocities for {N} modes.")
+    p0 = p0.at[:k].add(ini.qdot0)
     z0 = jnp.zeros(n).at[qi].set(omega * q0).at[pi].set(p0)
     z0 = z0.at[X2].set(c_x1 @ z0 + ini.y0).at[V2].set(ini.v2).at[H].set(0.5 * dm.d)
     P = jnp.zeros((n, n))

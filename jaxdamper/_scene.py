@@ -289,7 +289,9 @@ class BeamInitial(eqx.Module):
     r"""Initial state of a beam scene: an impulse `P` (N s) at `at` (m from the clamp; default
     the tip), an initial static deflection with tip value `tip` (m) under a tip load, the
     impact mass's displacement `y0` (m) relative to the beam at $x_0$ (0: centred in its
-    clearance) and its absolute velocity `v2` (m/s; 0: at rest).
+    clearance) and its absolute velocity `v2` (m/s; 0: at rest). `qdot0` adds initial modal
+    velocities $\dot q_i(0)$ of the first modes (one mode alone: the SDOF studies' initial
+    condition carried onto the beam).
 
     An impulse sets the beam's velocity to a delta function at `at`: its modal series does not
     converge pointwise, so the impact mass is not given "the beam's velocity" at $x_0$ (that
@@ -300,17 +302,24 @@ class BeamInitial(eqx.Module):
     tip: jnp.ndarray
     y0: jnp.ndarray
     v2: jnp.ndarray
+    qdot0: jnp.ndarray
 
-    def __init__(self, P=0.0, at=None, tip=0.0, y0=0.0, v2=0.0):
+    def __init__(self, P=0.0, at=None, tip=0.0, y0=0.0, v2=0.0, qdot0=()):
         self.P = as_float("P", P)
         self.at = None if at is None else as_float("at", at)
         self.tip = as_float("tip", tip)
         self.y0 = as_float("y0", y0)
         self.v2 = as_float("v2", v2)
+        self.qdot0 = jnp.asarray(qdot0, dtype=jnp.float64).reshape(-1)
 
     def __check_init__(self):
         for name in ("P", "tip", "y0", "v2"):
             check_range(name, getattr(self, name))
+        if not isinstance(self.qdot0, jax.core.Tracer):
+            import numpy as _np
+
+            if not _np.all(_np.isfinite(_np.asarray(self.qdot0))):
+                raise ValueError(f"Argument `qdot0` must be finite, but is {_np.asarray(self.qdot0).tolist()}.")
         if self.at is not None:
             check_range("at", self.at, lo=0.0, unit=" m")
 

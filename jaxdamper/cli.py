@@ -116,6 +116,27 @@ def cmd_modes(args):
     return 0
 
 
+def cmd_bench(args):
+    """The work-precision benchmark (jaxdamper.bench): writes JSON and a chart, prints the table."""
+    try:
+        import matplotlib  # noqa: F401
+        import scipy  # noqa: F401
+    except ImportError as err:
+        raise ValueError(f"bench needs scipy and matplotlib (pip install 'jaxdamper[test]'): {err}") from err
+    from . import bench
+
+    log = (lambda *a: None) if args.json else (lambda msg: print(msg, file=sys.stderr))  # noqa: E731
+    t0 = time.perf_counter()
+    records, targets = bench.run(args.out, args.quick, log=log)
+    if args.json:
+        print(json.dumps({"records": records, "targets": targets, "seconds": time.perf_counter() - t0}))
+    else:
+        print(bench.table(records))
+        print(f"targets: {json.dumps(targets, indent=1)}")
+        print(f"wrote {Path(args.out) / 'work_precision.json'} and .png in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def cmd_sensitivity(args):
     import jaxdamper as jd
 
@@ -264,6 +285,11 @@ def build_parser():
     o.add_argument("--quiet", action="store_true", help="no progress lines")
     numerics(o)
     o.set_defaults(func=cmd_optimise)
+    be = sub.add_parser("bench", help="work-precision benchmark against scipy (JSON, chart, table)")
+    be.add_argument("--quick", action="store_true", help="scene 1 only, three tolerances (a few minutes)")
+    be.add_argument("--out", default="jaxdamper-bench", help="output folder")
+    be.add_argument("--json", action="store_true", help="print one JSON object")
+    be.set_defaults(func=cmd_bench)
     mo = sub.add_parser("modes", help="natural frequencies and modal masses of a beam scene")
     mo.add_argument("scene", help="scene file (JSON) with a cantilever structure")
     mo.add_argument("--n", type=int, default=None, help="number of modes (default: the scene's)")

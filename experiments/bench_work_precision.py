@@ -1,0 +1,23 @@
+"""Work-precision benchmark (issue 5): see `jaxdamper.bench` for what it measures.
+
+    python experiments/bench_work_precision.py [--quick] [--out experiments/results]
+
+Writes work_precision.json (one record per scene, method, tolerance), bench_targets.json and
+work_precision.png; prints the table. `jaxdamper bench [--quick]` runs the same.
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from jaxdamper import bench
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    for name, d in bench.scene_dicts().items():  # keep experiments/scenes/ in step with the benchmark
+        (Path(__file__).parent / "scenes" / f"{name}.json").write_text(json.dumps(d, indent=1))
+    records, _ = bench.run(a.out, a.quick)
+    print(bench.table(records))

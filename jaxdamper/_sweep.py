@@ -1,0 +1,37 @@
+"""Parameter sweeps sharded over every local device (`jax.sharding`)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+
+def sweep(fn, params: dict, *, grad: bool = False, devices=None):
+    """Evaluate `fn` (a function of a dict of scalars, e.g. from `objective_fn`) over a batch:
+    `params` maps names to 1-d arrays of equal length. The batch is split over `devices`
+    (default `jax.devices()`: every device of every process once `jax.distributed` is
+    initialised) by a one-axis `Mesh`, padded to a multiple of the device count, and evaluated
+    as one jitted vmap; with `grad=True` it returns `(values, gradients)`.
+
+    The same call runs on one CPU, on several GPUs, or on several hosts: only the mesh grows
+    (on CPU, `XLA_FLAGS=--xla_force_host_platform_device_count=N` splits the cores into N
+    devices)."""
+    names = list(params)
+    arrays = {k: np.asarray(v, dtype=np.float64).reshape(-1) for k, v in params.items()}
+    n = {a.shape[0] for a in arrays.values()}
+    if len(n) != 1:
+        raise ValueError(f"Every swept parameter needs the same number of values, but they have {sorted(n)}.")
+    (n,) = n
+    devices = jax.devices() if devices is None else list(devices)
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    k = len(devices)
+    pad = (-n) % k
+    sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], pad)])), sharding)
+             for name, a in arrays.items()}
+    inner = jax.value_and_grad(fn) if grad else fn
+    out = jax.jit(jax.vmap(inner), out_shardings=sharding)(batch)
+    sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
+    return jax.tree_util.tree_map(lambda x: x[:n], out)

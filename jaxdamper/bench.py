@@ -1,0 +1,349 @@
+"""Work-precision: error against the exact route versus wall time per trajectory, every method.
+
+    jaxdamper bench [--quick] [--out DIR]      (prints the table)
+    python experiments/bench_work_precision.py [--quick] [--out experiments/results]
+
+Scenes (experiments/scenes/): 1 `reference` (SDOF free decay, unclamped Kelvin-Voigt, 20
+periods), 1c `reference_clamped` (the same, clamped), 2 `forced` (harmonic forcing near
+resonance, 50 periods). Methods: jaxdamper exact; hybrid with Tsit5, Dopri5, Dopri8, Kvaerno5;
+smooth (Tsit5) at eps = 1e-3 d and 1e-4 d; scipy `solve_ivp` RK45, DOP853, Radau, LSODA on the
+discontinuous right-hand side and restarted at events (what a user would otherwise write).
+Tolerances rtol = 1e-3 ... 1e-12 (atol = 1e-2 rtol, in m and m/s); --quick: scene 1 only,
+rtol 1e-3, 1e-6, 1e-9, and no Radau.
+
+Errors against the exact route: `err_rms` relative error of RMS(x1) over [0, t1], `err_state`
+max-norm of the state (x1, v1, x2, v2) at t1 relative to max|v1(0)|. Time: median of repeats
+after compilation (`compile_s` is the first call minus one run). One record per scene, method
+and tolerance in work_precision.json; a PNG per run (log-log, one line per method). A method
+that fails (step limit, an event lost) is recorded with its message and no error.
+
+Targets (issue 5) are measured in the same process and written to bench_targets.json:
+exact-route speed-up over scipy's fastest method at equal or better RMS accuracy, throughput of
+a 1000-clearance vmap, value_and_grad / forward cost ratios, compile times.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxdamper as jd
+
+def scene_dicts() -> dict:
+    """The benchmark scenes as scene-file dicts (experiments/scenes/ holds the same files)."""
+    ref = json.loads(json.dumps(jd.io.REFERENCE_SCENE))
+    clamped = json.loads(json.dumps(ref))
+    clamped["name"] = "reference_clamped"
+    clamped["damper"]["contact"]["clamped"] = True
+    forced = json.loads(json.dumps(ref))
+    forced.update(name="forced", comment="Scene 2: the reference scene started at rest and driven at "
+                  "resonance, F = 0.2 N at Omega = omega, 50 periods.",
+                  initial={"x1": 0.0, "v1": 0.0, "x2": 0.0, "v2": 0.0}, t1=50.0,
+                  forcing={"kind": "harmonic", "F": 0.2, "Omega": 2 * math.pi, "phase": 0.0})
+    return {"reference": ref, "reference_clamped": clamped, "forced": forced}
+
+
+def scenes(quick):
+    d = scene_dicts()
+    names = ["reference"] if quick else list(d)
+    return {n: jd.io.scene_from_dict(d[n]) for n in names}
+
+
+# ---------------------------------------------------------------- scipy baselines
+def _params(scene):
+    st, dm = scene.structure, scene.damper
+    law = dm.contact
+    clamped = isinstance(law, jd.Clamped)
+    kv = law.law if clamped else law
+    f = scene.forcing
+    F, Om, ph = (float(f.F), float(f.Omega), float(f.phase)) if isinstance(f, jd.Harmonic) else (0.0, 0.0, 0.0)
+    return dict(M=float(st.M), w=float(st.omega), z=float(st.zeta), mu=float(dm.mu), h=0.5 * float(dm.d),
+                w1=float(kv.omega1), z1=float(kv.zeta1), clamped=clamped, F=F, Om=Om, ph=ph)
+
+
+def _rhs(p, regime=None):
+    """The SDOF impact damper with the RMS integral as a fifth state. regime None: the
+    discontinuous right-hand side (contact decided inside); 0/1/-1: the regime's smooth field."""
+    M, w, z, mu, h, w1, z1 = p["M"], p["w"], p["z"], p["mu"], p["h"], p["w1"], p["z1"]
+    k1, c1 = w1**2, 2 * z1 * w1
+
+    def f(t, y):
+        x1, v1, x2, v2 = y[0], y[1], y[2], y[3]
+        yr, vr = x2 - x1, v2 - v1
+        fc = 0.0
+        s = regime
+        if s is None:
+            s = 1 if yr > h else (-1 if yr < -h else 0)
+        if s != 0:
+            delta, ddelta = s * yr - h, s * vr
+            fc = k1 * delta + c1 * ddelta  # per unit impact mass, pushes the mass back
+            if p["clamped"] and regime is None:
+                fc = max(fc, 0.0)
+            fc = s * fc
+        a1 = -2 * z * w * v1 - w * w * x1 + mu * fc + p["F"] / M * math.cos(p["Om"] * t + p["ph"])
+        a2 = -fc
+        return [v1, a1, v2, a2, x1 * x1]
+
+    return f
+
+
+def scipy_run(scene, method, rtol, events):
+    from scipy.integrate import solve_ivp
+
+    p = _params(scene)
+    t1 = float(scene.t1)
+    y = [float(v) for v in scene.initial.as_array()] + [0.0]
+    atol = 1e-2 * rtol
+    if not events:
+        sol = solve_ivp(_rhs(p), (0.0, t1), y, method=method, rtol=rtol, atol=atol)
+        if sol.status != 0:
+            raise RuntimeError(sol.message)
+        return np.asarray(sol.y[:, -1]), int(sol.nfev)
+    h = p["h"]
+    k1, c1 = p["w1"] ** 2, 2 * p["z1"] * p["w1"]
+
+    def regime_of(y, t):
+        yr = y[2] - y[0]
+        if yr > h:
+            return 1
+        if yr < -h:
+            return -1
+        return 0
+
+    t, nfev, r = 0.0, 0, regime_of(y, 0.0)
+    for _ in range(10_000):
+        if r == 0:
+            def enter_r(t, y):
+                return (y[2] - y[0]) - h
+
+            def enter_l(t, y):
+                return -(y[2] - y[0]) - h
+
+            enter_r.terminal = enter_l.terminal = True
+            enter_r.direction = enter_l.direction = 1
+            evs = [enter_r, enter_l]
+        else:
+            s = r
+
+            def leave(t, y, s=s):
+                delta = s * (y[2] - y[0]) - h
+                if p["clamped"]:
+                    return k1 * delta + c1 * s * (y[3] - y[1])
+                return delta
+
+            leave.terminal, leave.direction = True, -1
+            evs = [leave]
+        sol = solve_ivp(_rhs(p, r), (t, t1), y, method=method, rtol=rtol, atol=atol, events=evs)
+        nfev += int(sol.nfev)
+        if sol.status == -1:
+            raise RuntimeError(sol.message)
+        y = list(sol.y[:, -1])
+        t = float(sol.t[-1])
+        if sol.status == 0 or t >= t1:
+            return np.asarray(y), nfev
+        if r == 0:
+            r = 1 if len(sol.t_events[0]) else -1
+        else:
+            r = 0
+    raise RuntimeError("more than 10000 segments")
+
+
+# ---------------------------------------------------------------- jaxdamper
+def jd_route(method, rtol, eps_rel, scene):
+    import diffrax
+
+    atol = 1e-2 * rtol if rtol else None
+    method = method.removeprefix("jaxdamper ")
+    if method == "exact":
+        return jd.Exact(max_events=512)
+    solver = {"Tsit5": diffrax.Tsit5(), "Dopri5": diffrax.Dopri5(), "Dopri8": diffrax.Dopri8(),
+              "Kvaerno5": diffrax.Kvaerno5()}[method.split()[-1]]
+    if method.startswith("hybrid"):
+        return jd.Hybrid(solver=solver, rtol=rtol, atol=atol, max_steps=100_000)
+    return jd.Smooth(eps=eps_rel * float(scene.damper.d), solver=solver, rtol=rtol, atol=atol)
+
+
+def time_it(fn, repeats):
+    t0 = time.perf_counter()
+    out = fn()
+    first = time.perf_counter() - t0
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    med = statistics.median(ts)
+    return out, med, max(first - med, 0.0)
+
+
+def jd_final(scene, route):
+    traj = jd.simulate(scene, route, n_save=2)
+    jax.block_until_ready(traj.x1)
+    return traj
+
+
+def state_of(traj):
+    return np.array([float(traj.x1[-1]), float(traj.v1[-1]), float(traj.x2[-1]), float(traj.v2[-1])])
+
+
+def run(out, quick, log=print):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rtols = [1e-3, 1e-6, 1e-9] if quick else [1e-3, 1e-6, 1e-9, 1e-12]
+    scipy_methods = ["RK45", "DOP853", "LSODA"] if quick else ["RK45", "DOP853", "Radau", "LSODA"]
+    hybrid_solvers = ["Tsit5", "Dopri8"] if quick else ["Tsit5", "Dopri5", "Dopri8", "Kvaerno5"]
+    records = []
+    for sname, scene in scenes(quick).items():
+        ref, t_exact, c_exact = time_it(lambda: jd_final(scene, jd_route("exact", None, None, scene)), 5)
+        rms_ref, z_ref = float(ref.rms_x1), state_of(ref)
+        vscale = abs(float(scene.initial.v1)) or 1.0
+
+        def rec(method, rtol, rms, z, ms, comp, steps, error=None):
+            r = dict(scene=sname, method=method, rtol=rtol, err_rms=None, err_state=None, ms_per_trajectory=ms,
+                     compile_s=comp, steps=steps)
+            if error is None:
+                r["err_rms"] = abs(rms - rms_ref) / rms_ref
+                r["err_state"] = float(np.max(np.abs(z - z_ref)) / vscale)
+            else:
+                r["error"] = error
+            records.append(r)
+            e = "failed: " + error[:60] if error else f"err_rms {r['err_rms']:.2e} err_state {r['err_state']:.2e}"
+            log(f"{sname:18s} {method:28s} rtol {rtol!s:7s} {ms:9.2f} ms  {e}")
+
+        rec("jaxdamper exact", None, rms_ref, z_ref, 1e3 * t_exact, c_exact, int(ref.n_events))
+        for solver in hybrid_solvers:
+            for rtol in rtols:
+                name = f"jaxdamper hybrid {solver}"
+                try:
+                    tr, t, c = time_it(lambda: jd_final(scene, jd_route(name, rtol, None, scene)), 3)
+                    rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, int(tr.n_events))
+                except Exception as err:  # noqa: BLE001 - a failing method is a result
+                    rec(name, rtol, None, None, float("nan"), None, None, error=str(err).strip().splitlines()[0])
+        if not isinstance(scene.damper.contact, jd.Restitution):
+            for eps_rel in (1e-3, 1e-4):
+                for rtol in rtols[1:]:
+                    name = f"jaxdamper smooth Tsit5 eps={eps_rel:g}d"
+                    try:
+                        tr, t, c = time_it(lambda: jd_final(scene, jd_route("smooth Tsit5", rtol, eps_rel, scene)), 3)
+                        rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, None)
+                    except Exception as err:  # noqa: BLE001
+                        rec(name, rtol, None, None, float("nan"), None, None, error=str(err).strip().splitlines()[0])
+        t1 = float(scene.t1)
+        for method in scipy_methods:
+            for events in (True, False):
+                name = f"scipy {method} {'events' if events else 'discontinuous'}"
+                slow = False
+                for rtol in rtols:
+                    if slow:
+                        rec(name, rtol, None, None, float("nan"), None, None, error="skipped (a looser tolerance took > 30 s)")
+                        continue
+                    try:
+                        t0 = time.perf_counter()
+                        y, nfev = scipy_run(scene, method, rtol, events)
+                        t = time.perf_counter() - t0
+                        reps = [t]
+                        if t < 2.0:
+                            for _ in range(2):
+                                t0 = time.perf_counter()
+                                scipy_run(scene, method, rtol, events)
+                                reps.append(time.perf_counter() - t0)
+                        rec(name, rtol, math.sqrt(y[4] / t1), y[:4], 1e3 * statistics.median(reps), 0.0, nfev)
+                        slow = t > 30
+                    except Exception as err:  # noqa: BLE001
+                        rec(name, rtol, None, None, float("nan"), None, None, error=str(err).strip().splitlines()[0])
+    (out / "work_precision.json").write_text(json.dumps(records, indent=1))
+    targets = measure_targets(records, quick, log)
+    (out / "bench_targets.json").write_text(json.dumps(targets, indent=1))
+    chart(records, out / "work_precision.png")
+    return records, targets
+
+
+def measure_targets(records, quick, log):
+    """Issue 5's targets, as ratios measured in this process."""
+    t = {}
+    sc = jd.io.reference_scene()
+    ex = next(r for r in records if r["scene"] == "reference" and r["method"] == "jaxdamper exact")
+    ok = [r for r in records if r["scene"] == "reference" and r["method"].startswith("scipy") and r["err_rms"] is not None
+          and r["err_rms"] <= max(1e-10, ex["err_rms"])]
+    if ok:
+        best = min(ok, key=lambda r: r["ms_per_trajectory"])
+        t["exact_vs_fastest_scipy_at_rms_err_1e-10"] = dict(
+            scipy=best["method"], scipy_rtol=best["rtol"], scipy_ms=best["ms_per_trajectory"],
+            exact_ms=ex["ms_per_trajectory"], speedup=best["ms_per_trajectory"] / ex["ms_per_trajectory"], target=100)
+    hy = [r for r in records if r["scene"] == "reference" and r["method"].startswith("jaxdamper hybrid")
+          and r["err_rms"] is not None]
+    sp = [r for r in records if r["scene"] == "reference" and r["method"].startswith("scipy") and r["err_rms"] is not None]
+    if hy and sp:
+        pairs = []
+        for h in hy:
+            match = [s for s in sp if s["err_rms"] <= h["err_rms"]]
+            if match:
+                s = min(match, key=lambda r: r["ms_per_trajectory"])
+                pairs.append(dict(hybrid=h["method"], rtol=h["rtol"], err_rms=h["err_rms"], hybrid_ms=h["ms_per_trajectory"],
+                                  scipy=s["method"], scipy_rtol=s["rtol"], scipy_ms=s["ms_per_trajectory"],
+                                  speedup=s["ms_per_trajectory"] / h["ms_per_trajectory"]))
+        t["hybrid_vs_scipy_at_matched_error"] = dict(best=max(pairs, key=lambda p: p["speedup"]) if pairs else None,
+                                                     target=10)
+    # throughput: a 1000-clearance sweep on the exact route
+    n = 200 if quick else 1000
+    d = jnp.linspace(0.5, 1.5, n) * sc.damper.d
+    f = jd.objective_fn(sc, "rms", jd.Exact(max_events=512))
+    sweep = jax.jit(jax.vmap(lambda x: f({"d": x})))
+    _, tsw, csw = time_it(lambda: jax.block_until_ready(sweep(d)), 1)
+    t["sweep"] = dict(n=n, seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw, target=10_000)
+    # gradient cost ratio, exact and hybrid
+    p = jd.get_params(sc, ["zeta1", "x20", "d"])
+    for label, route, mode in (("exact", jd.Exact(max_events=512), "reverse"), ("exact", jd.Exact(max_events=512), "forward"),
+                               ("hybrid", jd.Hybrid(), "reverse")):
+        fr = jd.objective_fn(sc, "rms", route)
+        fwd = jax.jit(fr)
+        if mode == "reverse":
+            vg = jax.jit(jax.value_and_grad(fr))
+        else:
+            vg = jax.jit(lambda q: (fr(q), jax.jacfwd(fr)(q)))
+        _, tf, cf = time_it(lambda: jax.block_until_ready(fwd(p)), 3)
+        _, tg, cg = time_it(lambda: jax.block_until_ready(vg(p)), 3)
+        t[f"grad_{label}_{mode}"] = dict(forward_ms=1e3 * tf, value_and_grad_ms=1e3 * tg, ratio=tg / tf,
+                                         compile_forward_s=cf, compile_grad_s=cg,
+                                         target=4 if label == "exact" else 6)
+    for k, v in t.items():
+        log(f"target {k}: {json.dumps(v)}")
+    return t
+
+
+def chart(records, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = sorted({r["scene"] for r in records})
+    fig, axes = plt.subplots(1, len(names), figsize=(6.5 * len(names), 5), squeeze=False)
+    for ax, sname in zip(axes[0], names):
+        rs = [r for r in records if r["scene"] == sname and r["err_rms"] is not None]
+        for m in sorted({r["method"] for r in rs}):
+            pts = sorted((r["ms_per_trajectory"], max(r["err_rms"], 1e-16)) for r in rs if r["method"] == m)
+            style = "*" if m == "jaxdamper exact" else ("o-" if m.startswith("jaxdamper") else "s--")
+            ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, ms=9 if "exact" in m else 4, lw=1, label=m)
+        ax.set_xlabel("ms per trajectory (after compilation)"), ax.set_ylabel("relative error in RMS(x1)")
+        ax.set_title(sname), ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def table(records):
+    lines = [f"{'scene':18s} {'method':34s} {'rtol':>8s} {'ms':>10s} {'err_rms':>10s} {'err_state':>10s}"]
+    for r in records:
+        e1 = "-" if r["err_rms"] is None else f"{r['err_rms']:.2e}"
+        e2 = "-" if r["err_state"] is None else f"{r['err_state']:.2e}"
+        lines.append(f"{r['scene']:18s} {r['method']:34s} {r['rtol']!s:>8s} {r['ms_per_trajectory']:10.2f} {e1:>10s} {e2:>10s}")
+    return "\n".join(lines)
+
+
