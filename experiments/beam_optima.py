@@ -61,20 +61,22 @@ def main(out):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     recs = []
-    for zeta1 in (0.05, 0.117, 0.3):
-        for modes in (1, 4):
-            recs.append(case(1, 0.59, zeta1, modes))
-    for zeta1 in (0.05, 0.3):
-        recs.append(case(2, 0.59, zeta1, 4))
     node = 0.7834 * GEO["l"]
-    for x0 in (0.59, 0.55, 0.52, 0.50, 0.49, 0.48):
-        recs.append(case(2, x0, 0.1, 4))
-    for r in recs:
+    todo = [(1, 0.59, z, n) for z in (0.05, 0.117, 0.3) for n in (1, 4)]
+    todo += [(2, 0.59, z, 4) for z in (0.05, 0.3)]
+    todo += [(2, x0, 0.1, 4) for x0 in (0.55, 0.52, 0.50, 0.49, 0.48)]
+    for args in todo:
+        recs.append(case(*args))
+        r = recs[-1]
         print(f"mode {r['mode']} x0 = {r['x0']:.3f} (node {node:.3f}) zeta1 = {r['zeta1']:.3f} {r['modes']} modes: "
               f"mu_eff = {r['mu_eff']:.4g}, y0 beam {r['y0_beam']:.5g} vs SDOF {r['y0_sdof']:.5g} "
-              f"(gap {r['rel_gap']:.2e}; objective {r['objective']:.5g} vs {r['objective_at_sdof']:.5g} at the SDOF y0)")
+              f"(gap {r['rel_gap']:.2e}; objective {r['objective']:.5g} vs {r['objective_at_sdof']:.5g} at the SDOF y0)",
+              flush=True)
     (out / "beam_optima.json").write_text(json.dumps(recs, indent=1))
+    plot(recs, node, out / "beam_optima.png")
 
+
+def plot(recs, node, path):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -91,15 +93,21 @@ def main(out):
     ax[0].set_xlabel("zeta1"), ax[0].set_ylabel("|y0 beam - y0 SDOF| / |y0 SDOF|"), ax[0].legend(fontsize=8)
     ax[0].set_title("optimal y0 on the beam vs the mapped SDOF optimum")
     rn = [r for r in recs if r["mode"] == 2 and r["zeta1"] == 0.1]
-    ax[1].semilogy([node - r["x0"] for r in rn], [r["rel_gap"] for r in rn], "o-", label="gap")
-    ax[1].semilogy([node - r["x0"] for r in rn], [r["mu_eff"] for r in rn], "s--", label="mu_eff (mode 2)")
-    ax[1].set_xlabel("distance of x0 from mode 2's node (m)"), ax[1].legend(fontsize=8)
+    ax[1].loglog([r["x0"] - node for r in rn], [r["rel_gap"] for r in rn], "o-", label="gap")
+    ax[1].loglog([r["x0"] - node for r in rn], [r["mu_eff"] for r in rn], "s--", label="mu_eff (mode 2)")
+    ax[1].set_xlabel("x0 - (mode 2's node) (m)"), ax[1].legend(fontsize=8)
     ax[1].set_title("mode 2 near its node (zeta1 = 0.1)")
     fig.tight_layout()
-    fig.savefig(out / "beam_optima.png", dpi=110)
+    fig.savefig(path, dpi=110)
 
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser()
     p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    main(p.parse_args().out)
+    p.add_argument("--plot-only", action="store_true", help="redraw the PNG from the JSON")
+    a = p.parse_args()
+    if a.plot_only:
+        plot(json.loads((Path(a.out) / "beam_optima.json").read_text()), 0.7834 * GEO["l"],
+             Path(a.out) / "beam_optima.png")
+    else:
+        main(a.out)

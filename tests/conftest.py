@@ -8,3 +8,13 @@ import jaxdamper as jd  # noqa: F401  (enables x64)
 def ref5():
     """The reference scene over 5 periods: 21 contacts, well-conditioned impact sequence."""
     return jd.io.reference_scene(t1=5.0)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_code():
+    """Drop jax's compilation caches after each test module: the session otherwise keeps every
+    compiled trajectory function alive, and the suite's peak memory grows with its length."""
+    yield
+    import jax
+
+    jax.clear_caches()

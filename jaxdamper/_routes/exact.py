@@ -55,7 +55,7 @@ from .base import AbstractRoute
 _TWO_PI = 2.0 * jnp.pi
 
 
-_MAX_DOUBLINGS = 24
+_MAX_DOUBLINGS = 32  # covers |A|_1 s up to 8 * 2^32 (long linear segments of stiff scenes)
 
 
 def van_loan(A, z, s):

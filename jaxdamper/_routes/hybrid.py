@@ -119,6 +119,12 @@ class Hybrid(AbstractRoute):
     - `adjoint`: a diffrax adjoint (default `RecursiveCheckpointAdjoint()`; `ForwardMode()` is
       cheaper for a few parameters).
     - `root_rtol`, `root_atol`: tolerances of the event root finder (Newton on the dense output).
+    - `dtmax`: largest step (default none). Events are seen only as sign changes between step
+      ends, so a shallow re-contact (the impact mass leaving a wall slowly and touching it
+      again) that starts and ends inside one free-flight step is missed: a known failure,
+      found by `tests/test_properties.py` (a re-contact 1.6 ms long after a 1e-2 m/s exit
+      stepped over at rtol 1e-10). `dtmax` of a fraction of the contact period bounds what
+      can be missed; the exact route's graze check does not have this gap.
     """
 
     solver: diffrax.AbstractSolver = diffrax.Tsit5()
@@ -129,6 +135,7 @@ class Hybrid(AbstractRoute):
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
     root_rtol: float = 1e-12
     root_atol: float = 1e-14
+    dtmax: float | None = None
 
     def __check_init__(self):
         for name in ("rtol", "atol"):
@@ -165,7 +172,7 @@ class Hybrid(AbstractRoute):
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
 
         term = diffrax.ODETerm(system)
-        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol)
+        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=self.dtmax)
         root = optx.Newton(rtol=self.root_rtol, atol=self.root_atol)
 
         def cond(g):

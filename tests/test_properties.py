@@ -1,0 +1,85 @@
+"""Property-based tests over random scenes (hypothesis). Each property compiles once: the random
+scenes share their structure, only float leaves change (traced by `simulate`'s jit)."""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import jaxdamper as jd
+
+W = 2 * math.pi
+SETTINGS = settings(max_examples=8, deadline=None, derandomize=True)
+
+
+@st.composite
+def scenes(draw, clamped=False, omega=W, zeta=None, periods=3.0):
+    mu = draw(st.floats(0.01, 0.2))
+    ratio = draw(st.floats(10.0, 60.0))
+    zeta1 = draw(st.floats(0.05, 1.0))
+    v0 = draw(st.floats(0.5, 2.0)) * draw(st.sampled_from([-1.0, 1.0]))
+    d = draw(st.floats(0.05, 1.0)) * abs(v0) / W
+    x20 = draw(st.floats(-0.5, 0.5)) * d
+    z = draw(st.floats(0.0, 0.05)) if zeta is None else zeta
+    law = jd.KelvinVoigt(ratio * W, zeta1)
+    return jd.Scene(jd.SDOF(1.0, omega, z), jd.ImpactDamper(mu, d, jd.Clamped(law) if clamped else law),
+                    jd.InitialState(0.0, v0, x20, v0), t1=periods)
+
+
+@SETTINGS
+@given(scenes(clamped=True))
+def test_free_decay_never_creates_energy(scene):
+    """Mechanical energy is non-increasing at every save time and the dissipations are
+    non-negative; the balance closes (round-off of the exact integrals: 1e-10 of E0)."""
+    tr = jd.simulate(scene, n_save=301)
+    e = tr.energy
+    mech = np.asarray(e.structural + e.impact_kinetic + e.contact_potential)
+    e0 = mech[0]
+    assert np.all(np.diff(mech) <= 1e-10 * e0)
+    assert float(jnp.min(e.dissipated_structure)) >= -1e-12 * e0
+    assert float(jnp.min(e.dissipated_contact)) >= -1e-12 * e0
+    assert float(jnp.max(jnp.abs(e.residual()))) < 1e-10
+
+
+@SETTINGS
+@given(scenes(omega=1e-6, zeta=0.0))
+def test_momentum_is_conserved_through_every_impact(scene):
+    """With the structure's spring negligible (omega = 1e-6 rad/s: its force over 3 s is 1e-12
+    of the momentum) and no structural damping, only the contact acts: M v1 + m v2 stays
+    constant through every impact, to round-off."""
+    tr = jd.simulate(scene, n_save=301)
+    if int(tr.impacts.count) == 0:
+        return
+    p = np.asarray(scene.structure.M * tr.v1 + scene.m * tr.v2)
+    assert np.max(np.abs(p - p[0])) < 1e-10 * abs(p[0])
+
+
+@SETTINGS
+@given(scenes())
+def test_flipping_the_initial_state_mirrors_the_trajectory(scene):
+    """The model is odd in the state (symmetric walls): -z0 gives -z(t), to round-off."""
+    ini = scene.initial
+    flipped = jd.Scene(scene.structure, scene.damper, jd.InitialState(-ini.x1, -ini.v1, -ini.x2, -ini.v2), scene.t1)
+    a, b = jd.simulate(scene, n_save=101), jd.simulate(flipped, n_save=101)
+    scale = float(jnp.max(jnp.abs(a.x2)))
+    for u, v in ((a.x1, b.x1), (a.x2, b.x2), (a.v1, b.v1)):
+        assert float(jnp.max(jnp.abs(u + v))) < 1e-9 * max(scale, float(jnp.max(jnp.abs(u))))
+    assert int(a.impacts.count) == int(b.impacts.count)
+
+
+@settings(max_examples=5, deadline=None, derandomize=True)
+@given(scenes(periods=2.0))
+def test_exact_and_hybrid_routes_agree(scene):
+    """Hybrid at rtol 1e-10 against the exact route over 2 periods: RMS to 1e-6 relative
+    (the hybrid's own tolerance, amplified by a few impacts). The hybrid's steps are bounded
+    by 1/32 of the contact period: without that bound one of these scenes loses a shallow
+    re-contact (12 impacts found by the exact route and by scipy DOP853 with events at rtol
+    1e-12, whose RMS agrees with the exact route to 2e-13; 7 by the unbounded hybrid; see
+    `Hybrid.dtmax`)."""
+    a = jd.simulate(scene, jd.Exact(), n_save=2)
+    dtmax = 2 * math.pi / float(scene.damper.contact.omega1) / 32
+    b = jd.simulate(scene, jd.Hybrid(rtol=1e-10, atol=1e-12, dtmax=dtmax), n_save=2)
+    assert int(a.impacts.count) == int(b.impacts.count)
+    assert abs(float(a.rms_x1) - float(b.rms_x1)) < 1e-6 * float(a.rms_x1)
