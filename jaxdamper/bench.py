@@ -162,12 +162,27 @@ def jd_route(method, rtol, eps_rel, scene):
     atol = 1e-2 * rtol if rtol else None
     method = method.removeprefix("jaxdamper ")
     if method == "exact":
-        return jd.Exact(max_events=512)
+        # the replay scans max_events steps whatever the count: size it to the scene (134
+        # events in scene 1, 296 in scene 2)
+        return jd.Exact(max_events=512 if float(scene.t1) > 25 else 256)
     solver = {"Tsit5": diffrax.Tsit5(), "Dopri5": diffrax.Dopri5(), "Dopri8": diffrax.Dopri8(),
               "Kvaerno5": diffrax.Kvaerno5()}[method.split()[-1]]
     if method.startswith("hybrid"):
         return jd.Hybrid(solver=solver, rtol=rtol, atol=atol, max_steps=100_000)
     return jd.Smooth(eps=eps_rel * float(scene.damper.d), solver=solver, rtol=rtol, atol=atol)
+
+
+def _message(err):
+    """The line of an error that says what went wrong (equinox errors start with stack banners)."""
+    lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+    for ln in lines:
+        if "RuntimeError:" in ln:
+            return ln.split("RuntimeError:", 1)[1].strip()
+    for ln in lines:
+        if any(w in ln for w in ("route", "step", "max_", "Argument", "event", "tolerance")) and "stack" not in ln \
+                and not ln.startswith(("return ", "tr, ", "File ")):
+            return ln
+    return lines[-1] if lines else repr(err)
 
 
 def time_it(fn, repeats):
@@ -225,7 +240,7 @@ def run(out, quick, log=print):
                     tr, t, c = time_it(lambda: jd_final(scene, jd_route(name, rtol, None, scene)), 3)
                     rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, int(tr.n_events))
                 except Exception as err:  # noqa: BLE001 - a failing method is a result
-                    rec(name, rtol, None, None, float("nan"), None, None, error=str(err).strip().splitlines()[0])
+                    rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
         if not isinstance(scene.damper.contact, jd.Restitution):
             for eps_rel in (1e-3, 1e-4):
                 for rtol in rtols[1:]:
@@ -234,7 +249,7 @@ def run(out, quick, log=print):
                         tr, t, c = time_it(lambda: jd_final(scene, jd_route("smooth Tsit5", rtol, eps_rel, scene)), 3)
                         rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, None)
                     except Exception as err:  # noqa: BLE001
-                        rec(name, rtol, None, None, float("nan"), None, None, error=str(err).strip().splitlines()[0])
+                        rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
         t1 = float(scene.t1)
         for method in scipy_methods:
             for events in (True, False):
@@ -257,7 +272,7 @@ def run(out, quick, log=print):
                         rec(name, rtol, math.sqrt(y[4] / t1), y[:4], 1e3 * statistics.median(reps), 0.0, nfev)
                         slow = t > 30
                     except Exception as err:  # noqa: BLE001
-                        rec(name, rtol, None, None, float("nan"), None, None, error=str(err).strip().splitlines()[0])
+                        rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
     (out / "work_precision.json").write_text(json.dumps(records, indent=1))
     targets = measure_targets(records, quick, log)
     (out / "bench_targets.json").write_text(json.dumps(targets, indent=1))
@@ -294,13 +309,13 @@ def measure_targets(records, quick, log):
     # throughput: a 1000-clearance sweep on the exact route
     n = 200 if quick else 1000
     d = jnp.linspace(0.5, 1.5, n) * sc.damper.d
-    f = jd.objective_fn(sc, "rms", jd.Exact(max_events=512))
+    f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
     sweep = jax.jit(jax.vmap(lambda x: f({"d": x})))
     _, tsw, csw = time_it(lambda: jax.block_until_ready(sweep(d)), 1)
     t["sweep"] = dict(n=n, seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw, target=10_000)
     # gradient cost ratio, exact and hybrid
     p = jd.get_params(sc, ["zeta1", "x20", "d"])
-    for label, route, mode in (("exact", jd.Exact(max_events=512), "reverse"), ("exact", jd.Exact(max_events=512), "forward"),
+    for label, route, mode in (("exact", jd.Exact(max_events=256), "reverse"), ("exact", jd.Exact(max_events=256), "forward"),
                                ("hybrid", jd.Hybrid(), "reverse")):
         fr = jd.objective_fn(sc, "rms", route)
         fwd = jax.jit(fr)

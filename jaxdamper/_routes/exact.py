@@ -55,10 +55,10 @@ from .base import AbstractRoute
 _TWO_PI = 2.0 * jnp.pi
 
 
-_MAX_DOUBLINGS = 32  # covers |A|_1 s up to 8 * 2^32 (long linear segments of stiff scenes)
+_MAX_DOUBLINGS = 24  # covers |A|_1 s up to 8 * 2^24; beam models ask for more (LinearModel.max_doublings)
 
 
-def van_loan(A, z, s):
+def van_loan(A, z, s, max_doublings=_MAX_DOUBLINGS):
     r"""State $e^{As}z$ and Gramian $\int_0^s e^{At}zz^\top e^{A^\top t}dt$ (Van Loan 1978).
 
     The block exponential holds $e^{-A^\top s}$, which grows like $e^{\sigma s}$ for a decay
@@ -70,7 +70,8 @@ def van_loan(A, z, s):
     scale = jnp.where(scale > 0, scale, 1.0)
     zh = z / scale
     norm = jax.lax.stop_gradient(jnp.max(jnp.sum(jnp.abs(A), axis=0)) * jnp.abs(s))
-    k = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 8.0)), 0, _MAX_DOUBLINGS)
+    k_needed = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 8.0))
+    k = jnp.clip(k_needed, 0, max_doublings)
     h = s / 2.0**k
     top = jnp.concatenate([A, jnp.outer(zh, zh)], axis=1)
     bot = jnp.concatenate([jnp.zeros((n, n)), -A.T], axis=1)
@@ -83,7 +84,10 @@ def van_loan(A, z, s):
         G2 = G + Phi @ G @ Phi.T
         return jnp.where(i < k, Phi @ Phi, Phi), jnp.where(i < k, G2, G)
 
-    Phi, G = jax.lax.fori_loop(0, _MAX_DOUBLINGS, double, (Phi, G))
+    Phi, G = jax.lax.fori_loop(0, max_doublings, double, (Phi, G))
+    G = eqx.error_if(G, k_needed > max_doublings,
+                     f"Exact route: a segment is longer than the Gramian's {max_doublings} doublings cover "
+                     "(|A| t > 8 * 2^doublings); shorten t1.")
     return Phi @ z, (scale**2) * G
 
 
@@ -461,8 +465,18 @@ class Exact(AbstractRoute):
             # derivative is the implicit-function-theorem sensitivity of the switching time. The
             # values are the search's own (one trajectory, computed once): two computations of an
             # ill-conditioned impact sequence that differ at round-off would separate.
-            dt, zm, consistent = _advance(model, r_prev, g, p, z_prev, tau, dts[r_prev])
-            _, G = van_loan(model.A[r_prev], z_prev, tau)
+            def work(_):
+                dt, zm, consistent = _advance(model, r_prev, g, p, z_prev, tau, dts[r_prev])
+                _, G = van_loan(model.A[r_prev], z_prev, tau, model.max_doublings)
+                return dt, zm, consistent, G
+
+            def idle(_):
+                n = z_prev.shape[0]
+                return jnp.zeros_like(tau), jnp.zeros_like(z_prev), jnp.asarray(True), jnp.zeros((n, n), z_prev.dtype)
+
+            # the scan has max_events steps; only the first n_events do work (a real branch on
+            # CPU/GPU outside vmap, so the cost follows the number of events, not the bound)
+            dt, zm, consistent, G = jax.lax.cond(ok, work, idle, None)
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
             zm = jnp.where(ok, keep_value(zm_search, zm), zm)
             G = G + dt * jnp.outer(zm, zm)
@@ -487,7 +501,7 @@ class Exact(AbstractRoute):
             "depends on the parameters more finely than float64 resolves: shorten t1, or average "
             "over an ensemble of initial conditions (jaxdamper.ensemble_objective).",
         )
-        _, G_last = van_loan(model.A[r_last], z_last, t1 - t_last)
+        _, G_last = van_loan(model.A[r_last], z_last, t1 - t_last, model.max_doublings)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
         seg_G = jnp.concatenate([Gseg, jnp.zeros((1,) + Gseg.shape[1:])])
         seg_G = seg_G.at[n_ev].set(G_last)
@@ -506,7 +520,7 @@ class Exact(AbstractRoute):
         j = jnp.clip(jnp.searchsorted(seg_t0_sg, ts, side="right") - 1, 0, E)
 
         def at(t, j):
-            z, G = van_loan(model.A[seg_regime[j]], seg_z0[j], t - seg_t0[j])
+            z, G = van_loan(model.A[seg_regime[j]], seg_z0[j], t - seg_t0[j], model.max_doublings)
             return z, _quadratic_integrals(model, G, seg_regime[j])
 
         zs, part = jax.vmap(at)(ts, j)
