@@ -29,6 +29,7 @@ from jaxdamper.io import REFERENCE_SCENE, SceneFileError, scene_from_dict
          r"Argument `t1` \(in s\) must be > 0.0"),
         (lambda: jd.Exact(n_grid=4), r"Argument `n_grid` must be >= 8"),
         (lambda: jd.Smooth(eps=0.0), r"Argument `eps` must be > 0"),
+        (lambda: jd.Hybrid(rtol=2.0), r"Argument `rtol` must be in \(0, 1\)"),
         (lambda: jd.simulate(jd.io.reference_scene(t1=1.0), n_save=1), r"Argument `n_save` must be >= 2"),
     ],
 )
@@ -109,3 +110,20 @@ def test_cli_simulate_json_contract(tmp_path):
     assert out["t"][0] == 0.0 and out["t"][-1] == 2.0
     assert set(out["impacts"][0]) == {"t_start", "t_end", "wall", "v_rel_before", "v_rel_after"}
     assert out["rms_x1"] > 0 and abs(out["energy"]["balance_residual"]) < 1e-9
+
+
+def test_hybrid_step_limit_says_what_to_do():
+    with pytest.raises(Exception, match=r"segment solve failed \(step limit or divergence\). Raise Hybrid\(max_steps"):
+        jd.simulate(jd.io.reference_scene(t1=1.0), jd.Hybrid(max_steps=4), n_save=2)
+
+
+def test_ill_conditioned_impact_sequence_raises():
+    """Table 1's contact seen by the beam's first mode (zeta1 = 0.77, omega1/omega = 14) with
+    the unclamped law: after the first contacts the impact mass sticks to the wall and chatters;
+    the exact route cannot reproduce a switch from its state and says so instead of returning
+    a drifting trajectory (the clamped law runs this scene: tests/test_beam.py)."""
+    law = jd.KelvinVoigt(6172.133998483677, 0.7715167498104595)
+    scene = jd.Scene(jd.SDOF(0.1527272682036405, 430.6713891832127, 0.02), jd.ImpactDamper(0.01375, 1e-3, law),
+                     jd.InitialState(0.0, 0.335, 0.0, 0.335), t1=0.1)
+    with pytest.raises(Exception, match="impact sequence is ill-conditioned"):
+        jd.simulate(scene, n_save=2)
