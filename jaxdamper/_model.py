@@ -91,11 +91,10 @@ def impulse_reset(a, g, alpha):
 
 def restitution_matrix(mu, alpha, n):
     """The reset of Eqs. 3-4 as an (n, n) map on a state whose entries 1 and 3 are v1 and v2
-    (the exact route's z and the hybrid route's y both are): momentum kept, relative velocity
-    reversed and scaled by alpha."""
-    R = jnp.eye(n)
-    R = R.at[V1, V1].set((1 - mu * alpha) / (1 + mu)).at[V1, V2].set(mu * (1 + alpha) / (1 + mu))
-    return R.at[V2, V1].set((1 + alpha) / (1 + mu)).at[V2, V2].set((mu - alpha) / (1 + mu))
+    (the hybrid route's y): momentum kept, relative velocity reversed and scaled by alpha. The
+    SDOF case of `impulse_reset` (an impulse J moves v1 by J/M and v2 by -J/m = -J/(mu M))."""
+    e1, e2 = _unit(n, V1), _unit(n, V2)
+    return impulse_reset(e2 - e1, mu * e1 - e2, alpha)
 
 
 def _contact_law(scene: Scene):

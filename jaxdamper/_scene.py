@@ -413,8 +413,8 @@ def _auto_modes(beam: CantileverBeam, damper: BeamDamper, forcing) -> int:
     from ._contact import Clamped
     from ._validate import _concrete
 
-    w1 = float(natural_frequencies(frequency_roots(1), *(float(_concrete(getattr(beam, k)))
-                                                         for k in ("l", "rho", "E", "S", "I")))[0])
+    geo = [float(_concrete(getattr(beam, k))) for k in ("l", "rho", "E", "S", "I")]
+    w1 = float(natural_frequencies(frequency_roots(1), *geo)[0])
     band = w1
     law = damper.contact.law if isinstance(damper.contact, Clamped) else damper.contact
     if hasattr(law, "omega1"):
@@ -423,4 +423,4 @@ def _auto_modes(beam: CantileverBeam, damper: BeamDamper, forcing) -> int:
         band = max(band, 3 * w1)
     if isinstance(forcing, Harmonic):
         band = max(band, float(_concrete(forcing.Omega)))
-    return modes_for_band(band, *(float(_concrete(getattr(beam, k))) for k in ("l", "rho", "E", "S", "I")))
+    return modes_for_band(band, *geo)

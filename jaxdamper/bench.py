@@ -109,7 +109,7 @@ def scipy_run(scene, method, rtol, events):
     h = p["h"]
     k1, c1 = p["w1"] ** 2, 2 * p["z1"] * p["w1"]
 
-    def regime_of(y, t):
+    def regime_of(y):
         yr = y[2] - y[0]
         if yr > h:
             return 1
@@ -117,7 +117,7 @@ def scipy_run(scene, method, rtol, events):
             return -1
         return 0
 
-    t, nfev, r = 0.0, 0, regime_of(y, 0.0)
+    t, nfev, r = 0.0, 0, regime_of(y)
     for _ in range(10_000):
         if r == 0:
             def enter_r(t, y):

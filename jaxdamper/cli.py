@@ -97,11 +97,10 @@ def cmd_modes(args):
     n = beam.n_modes if args.n is None else args.n
     if n < 1:
         raise ValueError(f"--n: must be >= 1, but is {n}")
-    beam_n = beam.with_modes(n)
-    beta = jd.beam.frequency_roots(n)
-    omega = np.asarray(beam_n.omega)
-    psi0 = np.asarray(jd.beam.mode_shape(beta, float(scene.damper.x0 / beam.l)))
-    Mi = float(beam.modal_mass)
+    from ._beam_model import beam_modal
+
+    beta, omega, _, Mi, psi0, _ = beam_modal(jd.Scene(beam.with_modes(n), scene.damper, scene.initial, scene.t1))
+    omega, psi0, Mi = np.asarray(omega), np.asarray(psi0), float(Mi)
     out = {"n": n, "modes_in_scene": beam.n_modes, "omega": omega.tolist(), "f_hz": (omega / (2 * np.pi)).tolist(),
            "beta_l": beta.tolist(), "modal_mass": [Mi] * n, "psi_x0": psi0.tolist(),
            "mu_eff": (float(scene.damper.m) * psi0**2 / Mi).tolist()}

@@ -15,7 +15,7 @@ SETTINGS = settings(max_examples=8, deadline=None, derandomize=True)
 
 
 @st.composite
-def scenes(draw, clamped=False, omega=W, zeta=None, periods=3.0):
+def scenes(draw, clamped=False, omega=W, zeta=None, periods=3.0, mass_at_rest=False):
     mu = draw(st.floats(0.01, 0.2))
     ratio = draw(st.floats(10.0, 60.0))
     zeta1 = draw(st.floats(0.05, 1.0))
@@ -25,7 +25,7 @@ def scenes(draw, clamped=False, omega=W, zeta=None, periods=3.0):
     z = draw(st.floats(0.0, 0.05)) if zeta is None else zeta
     law = jd.KelvinVoigt(ratio * W, zeta1)
     return jd.Scene(jd.SDOF(1.0, omega, z), jd.ImpactDamper(mu, d, jd.Clamped(law) if clamped else law),
-                    jd.InitialState(0.0, v0, x20, v0), t1=periods)
+                    jd.InitialState(0.0, v0, x20, 0.0 if mass_at_rest else v0), t1=periods)
 
 
 @SETTINGS
@@ -44,14 +44,14 @@ def test_free_decay_never_creates_energy(scene):
 
 
 @SETTINGS
-@given(scenes(omega=1e-6, zeta=0.0))
+@given(scenes(omega=1e-6, zeta=0.0, mass_at_rest=True))
 def test_momentum_is_conserved_through_every_impact(scene):
     """With the structure's spring negligible (omega = 1e-6 rad/s: its force over 3 s is 1e-12
     of the momentum) and no structural damping, only the contact acts: M v1 + m v2 stays
-    constant through every impact, to round-off."""
+    constant through every impact, to round-off. The structure starts moving and the impact
+    mass at rest, so every scene has impacts."""
     tr = jd.simulate(scene, n_save=301)
-    if int(tr.impacts.count) == 0:
-        return
+    assert int(tr.impacts.count) >= 1
     p = np.asarray(scene.structure.M * tr.v1 + scene.m * tr.v2)
     assert np.max(np.abs(p - p[0])) < 1e-10 * abs(p[0])
 
