@@ -208,14 +208,26 @@ def state_of(traj):
     return np.array([float(traj.x1[-1]), float(traj.v1[-1]), float(traj.x2[-1]), float(traj.v2[-1])])
 
 
-def run(out, quick, log=print):
+SIZES = {  # rtols, scipy methods, hybrid solvers, smoothing widths, scenes
+    "full": ([1e-3, 1e-6, 1e-9, 1e-12], ["RK45", "DOP853", "Radau", "LSODA"], ["Tsit5", "Dopri5", "Dopri8", "Kvaerno5"],
+             (1e-3, 1e-4), None),
+    "quick": ([1e-3, 1e-6, 1e-9], ["RK45", "DOP853", "LSODA"], ["Tsit5", "Dopri8"], (1e-3, 1e-4), ["reference"]),
+    "tiny": ([1e-6, 1e-9, 1e-12], ["DOP853"], ["Tsit5"], (1e-4,), ["reference"]),  # reproduce --quick
+}
+
+
+def run(out, quick=False, log=print, size=None):
+    """The benchmark at `size` ("full", "quick" (= `quick=True`), or "tiny": scene 1, DOP853,
+    Tsit5 and the exact route only); writes work_precision.json, bench_targets.json and the chart."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rtols = [1e-3, 1e-6, 1e-9] if quick else [1e-3, 1e-6, 1e-9, 1e-12]
-    scipy_methods = ["RK45", "DOP853", "LSODA"] if quick else ["RK45", "DOP853", "Radau", "LSODA"]
-    hybrid_solvers = ["Tsit5", "Dopri8"] if quick else ["Tsit5", "Dopri5", "Dopri8", "Kvaerno5"]
+    size = size or ("quick" if quick else "full")
+    rtols, scipy_methods, hybrid_solvers, eps_rels, only = SIZES[size]
+    quick = size != "full"
     records = []
     for sname, scene in scenes(quick).items():
+        if only is not None and sname not in only:
+            continue
         ref, t_exact, c_exact = time_it(lambda: jd_final(scene, jd_route("exact", None, None, scene)), 5)
         rms_ref, z_ref = float(ref.rms_x1), state_of(ref)
         vscale = abs(float(scene.initial.v1)) or 1.0
@@ -242,7 +254,7 @@ def run(out, quick, log=print):
                 except Exception as err:  # noqa: BLE001 - a failing method is a result
                     rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
         if not isinstance(scene.damper.contact, jd.Restitution):
-            for eps_rel in (1e-3, 1e-4):
+            for eps_rel in eps_rels:
                 for rtol in rtols[1:]:
                     name = f"jaxdamper smooth Tsit5 eps={eps_rel:g}d"
                     try:
@@ -274,14 +286,14 @@ def run(out, quick, log=print):
                     except Exception as err:  # noqa: BLE001
                         rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
     (out / "work_precision.json").write_text(json.dumps(records, indent=1))
-    targets = measure_targets(records, quick, log)
+    targets = measure_targets(records, quick, log, tiny=size == "tiny")
     (out / "bench_targets.json").write_text(json.dumps(targets, indent=1))
     chart(records, out / "work_precision.png")
     return records, targets
 
 
-def measure_targets(records, quick, log):
-    """Issue 5's targets, as ratios measured in this process."""
+def measure_targets(records, quick, log, tiny=False):
+    """Issue 5's targets, as ratios measured in this process (`tiny`: no sweep, no hybrid gradient)."""
     t = {}
     sc = jd.io.reference_scene()
     ex = next(r for r in records if r["scene"] == "reference" and r["method"] == "jaxdamper exact")
@@ -307,16 +319,18 @@ def measure_targets(records, quick, log):
         t["hybrid_vs_scipy_at_matched_error"] = dict(best=max(pairs, key=lambda p: p["speedup"]) if pairs else None,
                                                      target=10)
     # throughput: a 1000-clearance sweep on the exact route
-    n = 200 if quick else 1000
-    d = jnp.linspace(0.5, 1.5, n) * sc.damper.d
-    f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
-    sweep = jax.jit(jax.vmap(lambda x: f({"d": x})))
-    _, tsw, csw = time_it(lambda: jax.block_until_ready(sweep(d)), 1)
-    t["sweep"] = dict(n=n, seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw, target=10_000)
+    if not tiny:
+        n = 200 if quick else 1000
+        d = jnp.linspace(0.5, 1.5, n) * sc.damper.d
+        f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
+        sweep = jax.jit(jax.vmap(lambda x: f({"d": x})))
+        _, tsw, csw = time_it(lambda: jax.block_until_ready(sweep(d)), 1)
+        t["sweep"] = dict(n=n, seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw, target=10_000)
     # gradient cost ratio, exact and hybrid
     p = jd.get_params(sc, ["zeta1", "x20", "d"])
-    for label, route, mode in (("exact", jd.Exact(max_events=256), "reverse"), ("exact", jd.Exact(max_events=256), "forward"),
-                               ("hybrid", jd.Hybrid(), "reverse")):
+    cases = (("exact", jd.Exact(max_events=256), "reverse"), ("exact", jd.Exact(max_events=256), "forward"),
+             ("hybrid", jd.Hybrid(), "reverse"))
+    for label, route, mode in cases[1:2] if tiny else cases:
         fr = jd.objective_fn(sc, "rms", route)
         fwd = jax.jit(fr)
         if mode == "reverse":
@@ -328,29 +342,19 @@ def measure_targets(records, quick, log):
         t[f"grad_{label}_{mode}"] = dict(forward_ms=1e3 * tf, value_and_grad_ms=1e3 * tg, ratio=tg / tf,
                                          compile_forward_s=cf, compile_grad_s=cg,
                                          target=4 if label == "exact" else 6)
+    return _log_targets(t, log)
+
+
+def _log_targets(t, log):
     for k, v in t.items():
         log(f"target {k}: {json.dumps(v)}")
     return t
 
 
 def chart(records, path):
-    import matplotlib
+    from .plot import work_precision_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = sorted({r["scene"] for r in records})
-    fig, axes = plt.subplots(1, len(names), figsize=(6.5 * len(names), 5), squeeze=False)
-    for ax, sname in zip(axes[0], names):
-        rs = [r for r in records if r["scene"] == sname and r["err_rms"] is not None]
-        for m in sorted({r["method"] for r in rs}):
-            pts = sorted((r["ms_per_trajectory"], max(r["err_rms"], 1e-16)) for r in rs if r["method"] == m)
-            style = "*" if m == "jaxdamper exact" else ("o-" if m.startswith("jaxdamper") else "s--")
-            ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, ms=9 if "exact" in m else 4, lw=1, label=m)
-        ax.set_xlabel("ms per trajectory (after compilation)"), ax.set_ylabel("relative error in RMS(x1)")
-        ax.set_title(sname), ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    work_precision_figure(records, path)
 
 
 def table(records):

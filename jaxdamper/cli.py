@@ -222,27 +222,25 @@ def cmd_optimise(args):
 
 
 def cmd_reproduce(args):
-    """The main job: simulate the reference scene and write its figures and a JSON summary."""
-    import jaxdamper as jd
+    """The main job: every covered figure and table of the paper, and report.md (jaxdamper.reproduce)."""
+    try:
+        import matplotlib  # noqa: F401
+        import scipy  # noqa: F401
+    except ImportError as err:
+        raise ValueError(f"reproduce needs scipy and matplotlib (pip install 'jaxdamper[test]'): {err}") from err
+    from . import reproduce
 
-    from . import plot
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    scene = jd.io.reference_scene(t1=5.0) if args.quick else jd.io.reference_scene()
-    (out / "reference_scene.json").write_text(json.dumps(jd.io.scene_to_dict(scene), indent=1))
-    traj = jd.simulate(scene, jd.Exact(), n_save=2001)
-    plot.trajectory_figure(traj, "reference scene, exact route", out / "trajectory.png")
-    plot.energy_figure(traj, "reference scene: energy account", out / "energy.png")
-    summary = trajectory_summary(traj, scene, "exact")
-    brief = {k: summary[k] for k in ("method", "rms_x1", "energy", "impacts")}
-    brief["n_impacts"] = len(summary["impacts"])
-    brief["seconds"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(brief, indent=1))
+    only = None if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+    known = [f.__name__ for f in reproduce.SECTIONS]
+    if only is not None and (not only or any(n not in known for n in only)):
+        raise ValueError(f"--only: sections are {', '.join(known)}, not {args.only!r}")
+    sections, seconds = reproduce.run(args.out, quick=args.quick, quiet=args.quiet, only=only)
     if not args.quiet:
-        print(f"reference scene: {brief['n_impacts']} impacts, rms_x1 = {brief['rms_x1']:.6g} m, "
-              f"energy balance residual {brief['energy']['balance_residual']:.1e}; wrote {out}/")
+        for s in sections:
+            print(f"{s.title} ({s.seconds:.0f} s)")
+            for q, p, c, _ in s.rows:
+                print(f"  {q}: {c}" + (f"  [paper: {p}]" if p != "-" else ""))
+        print(f"wrote {Path(args.out) / 'report.md'} and its figures in {seconds:.0f} s")
     return 0
 
 
@@ -300,10 +298,12 @@ def build_parser():
     g.add_argument("--metric", default="rms", help="rms | energy-integral | final-energy | slow-mode")
     numerics(g)
     g.set_defaults(func=cmd_sensitivity)
-    r = sub.add_parser("reproduce", help="the main job: reference scene figures and summary")
+    r = sub.add_parser("reproduce", help="the main job: the paper's figures and tables, and report.md")
     r.add_argument("--out", default="jaxdamper-out", help="output folder")
-    r.add_argument("--quick", action="store_true", help="a shorter horizon")
-    r.add_argument("--quiet", action="store_true", help="print nothing")
+    r.add_argument("--quick", action="store_true", help="smaller sweeps, shorter windows (under 5 min)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, print nothing")
+    r.add_argument("--only", default=None, help="comma-separated sections (reference, closed_forms, fig3, "
+                   "figs4_5, fig6, beam_section, work_precision)")
     r.set_defaults(func=cmd_reproduce)
     return p
 

@@ -6,9 +6,12 @@ import numpy as np
 
 
 def _plt():
+    import sys
+
     import matplotlib
 
-    matplotlib.use("Agg")
+    if "ipykernel" not in sys.modules:  # scripts and the CLI draw off-screen; notebooks keep inline
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
@@ -61,5 +64,82 @@ def energy_figure(traj, title="", path=None):
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def phase_figure(traj, d=None, title="", path=None):
+    """Phase plane of the relative motion y = x2 - x1 (y against y'), the clearance walls dashed."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    y = np.asarray(traj.x2) - np.asarray(traj.x1)
+    yd = np.asarray(traj.v2) - np.asarray(traj.v1)
+    ax.plot(y, yd, lw=0.6)
+    if d is not None:
+        for s in (-0.5, 0.5):
+            ax.axvline(s * float(d), color="0.5", ls="--", lw=0.8)
+    ax.set_xlabel("$y = x_2 - x_1$ (m)"), ax.set_ylabel("$\\dot y$ (m/s)")
+    ax.set_title(title or "phase plane of y")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def clearance_figure(ratios, curves, a0, path=None, marks=None, arrows=12):
+    """RMS/A0 against d/A0 (log axis), one line per mass ratio, with AD-gradient arrows at
+    `arrows` clearances (in log-d coordinates: the arrow's slope is d * dRMS/dd / A0)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for k, (v, g) in curves.items():
+        (line,) = ax.semilogx(ratios, v, lw=1, label=f"mu = {k}")
+        idx = np.unique(np.linspace(0, len(ratios) - 1, arrows).astype(int))
+        for i in idx:
+            slope = ratios[i] * a0 * g[i] / a0  # d(RMS/A0)/d(ln d)
+            dl = 0.12
+            dy = np.clip(slope * dl, -0.15, 0.15)
+            ax.annotate("", xy=(ratios[i] * np.exp(dl), v[i] + dy), xytext=(ratios[i], v[i]),
+                        arrowprops=dict(arrowstyle="->", color=line.get_color(), lw=0.7))
+    ax.axhline(0.3, color="0.6", ls=":", lw=1, label="70% reduction (paper)")
+    for (lab, (x, y)), mk in zip((marks or {}).items(), ("x", "*", "o", "s")):
+        ax.plot(x, y, mk, ms=10, label=lab)
+    ax.set_xlabel("d / A0"), ax.set_ylabel("RMS(x1) / A0"), ax.legend(fontsize=8)
+    ax.set_title("Fig. 6: RMS against clearance (arrows: the local AD slope, clipped)")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def frf_axes(ax, omega, curves, xmax=None):
+    """FRF magnitudes (dict label -> |H|) against f in Hz on a log axis."""
+    for label, H in curves.items():
+        ax.semilogy(np.asarray(omega) / (2 * np.pi), H, lw=0.8, label=label)
+    if xmax is not None:
+        ax.set_xlim(0, xmax / (2 * np.pi))
+    ax.set_ylim(1e-7, None)
+    ax.set_xlabel("f (Hz)"), ax.set_ylabel("|tip / P| (m/N)"), ax.legend(fontsize=8)
+    return ax
+
+
+def work_precision_figure(records, path=None):
+    """Error in RMS(x1) against ms per trajectory, log-log, one panel per scene and one line per
+    method (records of `jaxdamper.bench`)."""
+    plt = _plt()
+    names = sorted({r["scene"] for r in records})
+    fig, axes = plt.subplots(1, len(names), figsize=(6.5 * len(names), 5), squeeze=False)
+    for ax, sname in zip(axes[0], names):
+        rs = [r for r in records if r["scene"] == sname and r["err_rms"] is not None]
+        for m in sorted({r["method"] for r in rs}):
+            pts = sorted((r["ms_per_trajectory"], max(r["err_rms"], 1e-16)) for r in rs if r["method"] == m)
+            style = "*" if m == "jaxdamper exact" else ("o-" if m.startswith("jaxdamper") else "s--")
+            ax.loglog([p[0] for p in pts], [p[1] for p in pts], style, ms=9 if "exact" in m else 4, lw=1, label=m)
+        ax.set_xlabel("ms per trajectory (after compilation)"), ax.set_ylabel("relative error in RMS(x1)")
+        ax.set_title(sname), ax.legend(fontsize=6)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig

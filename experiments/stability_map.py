@@ -1,0 +1,149 @@
+"""Where methods fail: a stability map over contact stiffness and contact damping (issue 5).
+
+    python experiments/stability_map.py [--out experiments/results] [--quick]
+
+Scene: the reference scene (scene 1) with the clamped Kelvin-Voigt contact, shortened to 2
+periods, for omega1/omega from 10 to 1e4 and zeta1 from 0.01 to 2. Every method runs at
+rtol = 1e-6 (atol 1e-8) against the exact route, and each cell is classed:
+
+- `ok`: relative error in RMS(x1) <= 1e-4 (100 rtol) and, where the method reports impacts, the
+  exact route's impact count;
+- `wrong`: it returned, but the error or the impact count is off (a contact tunnelled through or
+  missed, an explicit method that stepped over the physics): a silent wrong answer;
+- `raised`: it stopped with an error (step limit, stiffness) and the message says so.
+
+The exact route is itself checked in every cell: its energy balance must close to 1e-9 E0 and
+it must agree with the tightest method that is `ok` (hybrid Kvaerno5 at rtol 1e-10 where it
+finishes). Writes stability_map.json and stability_map.png (one panel per method).
+"""
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxdamper as jd
+from jaxdamper import bench
+
+W = 2 * math.pi
+RTOL = 1e-6
+
+
+def scene(ratio, zeta1, periods=2.0):
+    law = jd.Clamped(jd.KelvinVoigt(ratio * W, zeta1))
+    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(0.05, 0.5 / W, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
+                    t1=periods)
+
+
+def jd_methods():
+    return {
+        "jaxdamper hybrid Tsit5": jd.Hybrid(solver=diffrax.Tsit5(), rtol=RTOL, atol=1e-2 * RTOL),
+        "jaxdamper hybrid Kvaerno5": jd.Hybrid(solver=diffrax.Kvaerno5(), rtol=RTOL, atol=1e-2 * RTOL),
+        "jaxdamper smooth Tsit5": None,  # eps depends on the scene (1e-4 d), built per cell
+    }
+
+
+def main(out, quick):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ratios = [10, 100, 1000, 10_000] if quick else [10, 30, 100, 300, 1000, 3000, 10_000]
+    zetas = [0.01, 0.2, 2.0] if quick else [0.01, 0.05, 0.2, 0.5, 1.0, 2.0]
+    scipy_methods = [("RK45", True), ("RK45", False), ("LSODA", False)] + ([] if quick else [("Radau", True)])
+    cells = []
+    for ratio in ratios:
+        for z1 in zetas:
+            sc = scene(ratio, z1)
+            cell = {"omega1_over_omega": ratio, "zeta1": z1, "methods": {}}
+            t0 = time.perf_counter()
+            ex = jd.simulate(sc, jd.Exact(max_events=256), n_save=2)
+            e0 = float(ex.energy.structural[0])
+            rms_ref, n_ref = float(ex.rms_x1), int(ex.impacts.count)
+            cell["exact"] = {"rms_x1": rms_ref, "impacts": n_ref, "seconds": time.perf_counter() - t0,
+                             "energy_residual": float(jnp.max(jnp.abs(ex.energy.residual()))) / e0}
+            try:  # an independent check of the exact route itself
+                tight = jd.simulate(sc, jd.Hybrid(solver=diffrax.Kvaerno5(), rtol=1e-10, atol=1e-12, dtmax=1e-3,
+                                                  max_steps=100_000), n_save=2)
+                cell["exact"]["vs_tight_hybrid"] = abs(float(tight.rms_x1) - rms_ref) / rms_ref
+                cell["exact"]["tight_hybrid_impacts"] = int(tight.impacts.count)
+            except Exception as err:  # noqa: BLE001
+                cell["exact"]["vs_tight_hybrid"] = None
+                cell["exact"]["tight_hybrid_error"] = bench._message(err)
+
+            def record(name, fn, counts):
+                t0 = time.perf_counter()
+                try:
+                    rms, n = fn()
+                    err = abs(rms - rms_ref) / rms_ref
+                    wrong = err > 100 * RTOL or (counts and n != n_ref)
+                    cell["methods"][name] = {"status": "wrong" if wrong else "ok", "err_rms": err, "impacts": n,
+                                             "seconds": time.perf_counter() - t0}
+                except Exception as err:  # noqa: BLE001 - a failure is a result
+                    cell["methods"][name] = {"status": "raised", "message": bench._message(err),
+                                             "seconds": time.perf_counter() - t0}
+
+            for name, route in jd_methods().items():
+                if route is None:
+                    route = jd.Smooth(eps=1e-4 * float(sc.damper.d), rtol=RTOL, atol=1e-2 * RTOL)
+
+                def run(route=route):
+                    tr = jd.simulate(sc, route, n_save=2)
+                    return float(tr.rms_x1), int(tr.impacts.count)
+
+                record(name, run, counts=not name.startswith("jaxdamper smooth"))
+            for method, events in scipy_methods:
+                def run_sp(method=method, events=events):
+                    y, _ = bench.scipy_run(sc, method, RTOL, events)
+                    return math.sqrt(y[4] / float(sc.t1)), None
+
+                record(f"scipy {method} {'events' if events else 'discontinuous'}", run_sp, counts=False)
+            cells.append(cell)
+            print(f"omega1/omega {ratio:6d} zeta1 {z1:5.2f}: exact {n_ref} impacts, residual "
+                  f"{cell['exact']['energy_residual']:.1e}, vs tight hybrid {cell['exact']['vs_tight_hybrid']}; "
+                  + ", ".join(f"{k.split(' ', 1)[1]}: {v['status']}" for k, v in cell["methods"].items()))
+    (out / "stability_map.json").write_text(json.dumps({"rtol": RTOL, "cells": cells}, indent=1))
+    chart(cells, ratios, zetas, out / "stability_map.png")
+
+
+def chart(cells, ratios, zetas, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(cells[0]["methods"])
+    cols = 4
+    rows = math.ceil(len(names) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    colour = {"ok": 0, "wrong": 2, "raised": 1}
+    cmap = matplotlib.colors.ListedColormap(["#7fc97f", "#fdc086", "#e7298a"])
+    for ax, name in zip(axes.ravel(), names):
+        grid = np.zeros((len(zetas), len(ratios)))
+        for c in cells:
+            i, j = zetas.index(c["zeta1"]), ratios.index(c["omega1_over_omega"])
+            m = c["methods"][name]
+            grid[i, j] = colour[m["status"]]
+            label = {"ok": f"{m['err_rms']:.0e}", "wrong": f"{m['err_rms']:.0e}", "raised": "err"}[m["status"]]
+            ax.text(j, i, label, ha="center", va="center", fontsize=6)
+        ax.imshow(grid, cmap=cmap, vmin=0, vmax=2, origin="lower", aspect="auto")
+        ax.set_xticks(range(len(ratios)), [f"{r:g}" for r in ratios], fontsize=7)
+        ax.set_yticks(range(len(zetas)), [f"{z:g}" for z in zetas], fontsize=7)
+        ax.set_xlabel("omega1 / omega"), ax.set_ylabel("zeta1"), ax.set_title(name, fontsize=9)
+    for ax in axes.ravel()[len(names):]:
+        ax.axis("off")
+    fig.suptitle(f"green ok, orange raised (with a message), pink wrong (silent); rtol {RTOL:g}; "
+                 "text: relative error in RMS(x1) against the exact route")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser()
+    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    p.add_argument("--quick", action="store_true")
+    a = p.parse_args()
+    main(a.out, a.quick)
