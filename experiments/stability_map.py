@@ -6,15 +6,17 @@ Scene: the reference scene (scene 1) with the clamped Kelvin-Voigt contact, shor
 periods, for omega1/omega from 10 to 1e4 and zeta1 from 0.01 to 2. Every method runs at
 rtol = 1e-6 (atol 1e-8) against the exact route, and each cell is classed:
 
-- `ok`: relative error in RMS(x1) <= 1e-4 (100 rtol) and, where the method reports impacts, the
-  exact route's impact count;
-- `wrong`: it returned, but the error or the impact count is off (a contact tunnelled through or
-  missed, an explicit method that stepped over the physics): a silent wrong answer;
+- `ok`: relative error in RMS(x1) <= 1e-4 (100 rtol);
+- `wrong`: it returned, but the error is larger (a contact tunnelled through or missed, an
+  explicit method that stepped over the physics): a silent wrong answer. Impact counts are
+  recorded (`count_differs`) but do not decide: a clamped contact that releases and touches
+  again with zero force is one impact or two depending on where the steps fall, with
+  trajectories that agree to 1e-12;
 - `raised`: it stopped with an error (step limit, stiffness) and the message says so.
 
 The exact route is itself checked in every cell: its energy balance must close to 1e-9 E0 and
-it must agree with the tightest method that is `ok` (hybrid Kvaerno5 at rtol 1e-10 where it
-finishes). Writes stability_map.json and stability_map.png (one panel per method).
+it must agree with an independent tight solve (hybrid Kvaerno5 at rtol 1e-10 with steps of at
+most 1/50 of the contact period; where the exact route raises, that solve is the reference). Writes stability_map.json and stability_map.png (one panel per method).
 """
 
 import argparse
@@ -60,27 +62,42 @@ def main(out, quick):
             sc = scene(ratio, z1)
             cell = {"omega1_over_omega": ratio, "zeta1": z1, "methods": {}}
             t0 = time.perf_counter()
-            ex = jd.simulate(sc, jd.Exact(max_events=256), n_save=2)
-            e0 = float(ex.energy.structural[0])
-            rms_ref, n_ref = float(ex.rms_x1), int(ex.impacts.count)
-            cell["exact"] = {"rms_x1": rms_ref, "impacts": n_ref, "seconds": time.perf_counter() - t0,
-                             "energy_residual": float(jnp.max(jnp.abs(ex.energy.residual()))) / e0}
-            try:  # an independent check of the exact route itself
-                tight = jd.simulate(sc, jd.Hybrid(solver=diffrax.Kvaerno5(), rtol=1e-10, atol=1e-12, dtmax=1e-3,
-                                                  max_steps=100_000), n_save=2)
-                cell["exact"]["vs_tight_hybrid"] = abs(float(tight.rms_x1) - rms_ref) / rms_ref
-                cell["exact"]["tight_hybrid_impacts"] = int(tight.impacts.count)
+            cell["exact"] = {}
+            try:  # an independent check of the exact route, and the reference where it raises
+                period = 2 * math.pi / (ratio * W * math.sqrt(1.05))
+                tight = jd.simulate(sc, jd.Hybrid(solver=diffrax.Kvaerno5(), rtol=1e-10, atol=1e-12,
+                                                  dtmax=0.02 * period, max_steps=200_000), n_save=2)
+                cell["tight_hybrid"] = {"rms_x1": float(tight.rms_x1), "impacts": int(tight.impacts.count)}
             except Exception as err:  # noqa: BLE001
-                cell["exact"]["vs_tight_hybrid"] = None
-                cell["exact"]["tight_hybrid_error"] = bench._message(err)
+                tight = None
+                cell["tight_hybrid"] = {"error": bench._message(err)}
+            try:
+                ex = jd.simulate(sc, jd.Exact(max_events=256), n_save=2)
+                e0 = float(ex.energy.structural[0])
+                rms_ref, n_ref = float(ex.rms_x1), int(ex.impacts.count)
+                cell["exact"] = {"status": "ok", "rms_x1": rms_ref, "impacts": n_ref,
+                                 "seconds": time.perf_counter() - t0,
+                                 "energy_residual": float(jnp.max(jnp.abs(ex.energy.residual()))) / e0}
+                if tight is not None:
+                    cell["exact"]["vs_tight_hybrid"] = abs(float(tight.rms_x1) - rms_ref) / rms_ref
+                    if cell["exact"]["vs_tight_hybrid"] > 1e-6:
+                        cell["exact"]["status"] = "wrong"
+            except Exception as err:  # noqa: BLE001
+                cell["exact"] = {"status": "raised", "message": bench._message(err)}
+                if tight is None:
+                    print(f"omega1/omega {ratio} zeta1 {z1}: no reference (exact and tight hybrid both raised)")
+                    cells.append(cell)
+                    continue
+                rms_ref, n_ref = float(tight.rms_x1), int(tight.impacts.count)
+            cell["reference"] = "exact" if cell["exact"]["status"] == "ok" else "tight hybrid"
 
             def record(name, fn, counts):
                 t0 = time.perf_counter()
                 try:
                     rms, n = fn()
                     err = abs(rms - rms_ref) / rms_ref
-                    wrong = err > 100 * RTOL or (counts and n != n_ref)
-                    cell["methods"][name] = {"status": "wrong" if wrong else "ok", "err_rms": err, "impacts": n,
+                    cell["methods"][name] = {"status": "wrong" if err > 100 * RTOL else "ok", "err_rms": err,
+                                             "impacts": n, "count_differs": bool(counts and n != n_ref),
                                              "seconds": time.perf_counter() - t0}
                 except Exception as err:  # noqa: BLE001 - a failure is a result
                     cell["methods"][name] = {"status": "raised", "message": bench._message(err),
@@ -102,8 +119,8 @@ def main(out, quick):
 
                 record(f"scipy {method} {'events' if events else 'discontinuous'}", run_sp, counts=False)
             cells.append(cell)
-            print(f"omega1/omega {ratio:6d} zeta1 {z1:5.2f}: exact {n_ref} impacts, residual "
-                  f"{cell['exact']['energy_residual']:.1e}, vs tight hybrid {cell['exact']['vs_tight_hybrid']}; "
+            print(f"omega1/omega {ratio:6d} zeta1 {z1:5.2f}: exact {cell['exact']['status']} ({n_ref} impacts, "
+                  f"{cell['exact'].get('message', '')[:60]}); "
                   + ", ".join(f"{k.split(' ', 1)[1]}: {v['status']}" for k, v in cell["methods"].items()))
     (out / "stability_map.json").write_text(json.dumps({"rtol": RTOL, "cells": cells}, indent=1))
     chart(cells, ratios, zetas, out / "stability_map.png")
@@ -127,7 +144,7 @@ def chart(cells, ratios, zetas, path):
             i, j = zetas.index(c["zeta1"]), ratios.index(c["omega1_over_omega"])
             m = c["methods"][name]
             grid[i, j] = colour[m["status"]]
-            label = {"ok": f"{m['err_rms']:.0e}", "wrong": f"{m['err_rms']:.0e}", "raised": "err"}[m["status"]]
+            label = "raised" if m["status"] == "raised" else f"{m['err_rms']:.0e}"
             ax.text(j, i, label, ha="center", va="center", fontsize=6)
         ax.imshow(grid, cmap=cmap, vmin=0, vmax=2, origin="lower", aspect="auto")
         ax.set_xticks(range(len(ratios)), [f"{r:g}" for r in ratios], fontsize=7)
@@ -145,5 +162,12 @@ if __name__ == "__main__":
     p = argparse.ArgumentParser()
     p.add_argument("--out", default=str(Path(__file__).parent / "results"))
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--plot-only", action="store_true", help="redraw the chart from stability_map.json")
     a = p.parse_args()
-    main(a.out, a.quick)
+    if a.plot_only:
+        cells = json.loads((Path(a.out) / "stability_map.json").read_text())["cells"]
+        ratios = sorted({c["omega1_over_omega"] for c in cells})
+        zetas = sorted({c["zeta1"] for c in cells})
+        chart(cells, ratios, zetas, Path(a.out) / "stability_map.png")
+    else:
+        main(a.out, a.quick)

@@ -2,9 +2,21 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 
-from ._trajectory import Trajectory
+from ._trajectory import Trajectory, safe_sqrt
+
+
+def _e0(traj: Trajectory):
+    """The initial structural energy, refused with a message where it is zero (0/0 otherwise)."""
+    e0 = traj.energy.structural[0]
+    return eqx.error_if(
+        e0, ~(e0 > 0),
+        "energy metrics are normalised by the initial structural energy E0, which is 0 here (the "
+        "structure starts at rest: a forced scene, or v1 = x1 = 0): use the rms objective, or start the "
+        "structure moving",
+    )
 
 
 def rms(traj: Trajectory):
@@ -19,13 +31,12 @@ def rms_tip(traj: Trajectory):
 
 def normalised_energy(traj: Trajectory):
     r"""$\sqrt{E(t)/E_0}$ at the save times, $E = M(\dot x_1^2 + \omega^2 x_1^2)/2$ (Fig. 3)."""
-    e = traj.energy.structural
-    return jnp.sqrt(e / e[0])
+    return safe_sqrt(traj.energy.structural / _e0(traj))
 
 
 def energy_integral(traj: Trajectory):
     r"""$\int_0^{t_1} E(t)/E_0\,dt$ with $E$ the structural energy."""
-    return traj.int_energy / traj.energy.structural[0]
+    return traj.int_energy / _e0(traj)
 
 
 def decay_rate(traj: Trajectory):
@@ -39,8 +50,7 @@ def decay_rate(traj: Trajectory):
 
 def final_energy(traj: Trajectory):
     r"""$E(t_1)/E_0$ (the last save time must be t1, as `simulate`'s default saves are)."""
-    e = traj.energy.structural
-    return e[-1] / e[0]
+    return traj.energy.structural[-1] / _e0(traj)
 
 
 OBJECTIVES = {

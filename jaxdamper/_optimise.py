@@ -25,6 +25,7 @@ import optax
 
 from ._contact import Clamped
 from ._metrics import OBJECTIVES as _TRAJECTORY_OBJECTIVES
+from ._metrics import _e0
 from ._scene import Harmonic, InitialState, Scene
 from ._simulate import simulate
 
@@ -93,7 +94,7 @@ def late_energy(scene, route=None):
     not in the dynamics (the regime follows from the state)."""
     half = 0.5 * scene.t1
     first = simulate(Scene(scene.structure, scene.damper, scene.initial, half, scene.forcing), route, n_save=2)
-    e0 = first.energy.structural[0]
+    e0 = _e0(first)
     init = InitialState(first.x1[-1], first.v1[-1], first.x2[-1], first.v2[-1])
     forcing = scene.forcing
     if isinstance(forcing, Harmonic):

@@ -83,6 +83,13 @@ class Impacts(eqx.Module):
         return out
 
 
+def safe_sqrt(x):
+    """sqrt with value and gradient 0 at 0 (jnp.sqrt's gradient is inf there, and inf * 0 makes
+    the gradient of an RMS of a structure at rest NaN)."""
+    pos = x > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+
+
 class Trajectory(eqx.Module):
     r"""Saved states at `ts`, the impacts and the energy account.
 
@@ -121,9 +128,9 @@ class Trajectory(eqx.Module):
     @property
     def rms_tip(self):
         r"""RMS of the output displacement over [0, t1] (a beam's tip; $x_1$ on an SDOF)."""
-        return self.rms_x1 if self.int_tip_sq is None else jnp.sqrt(self.int_tip_sq / self.t1)
+        return self.rms_x1 if self.int_tip_sq is None else safe_sqrt(self.int_tip_sq / self.t1)
 
     @property
     def rms_x1(self):
         r"""$\sqrt{\frac{1}{t_1}\int_0^{t_1} x_1^2\,dt}$."""
-        return jnp.sqrt(self.int_x1_sq / self.t1)
+        return safe_sqrt(self.int_x1_sq / self.t1)

@@ -34,7 +34,7 @@ def trajectory_summary(traj, scene, route_name):
         "dissipated_structure": float(e.dissipated_structure[-1]),
         "dissipated_contact": float(e.dissipated_contact[-1]),
         "external_work": float(e.external_work[-1]),
-        "sqrt_E_over_E0": float(np.sqrt(e.structural[-1] / e.structural[0])),
+        "sqrt_E_over_E0": float(np.sqrt(e.structural[-1] / e.structural[0])) if e.structural[0] > 0 else None,
         "balance_residual": float(e.residual()[-1]),
     }
     return {

@@ -44,7 +44,8 @@ def energy_figure(traj, title="", path=None):
     e = traj.energy
     t = np.asarray(traj.ts)
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    ratio = np.sqrt(np.asarray(e.structural) / float(e.structural[0]))
+    e0 = float(e.structural[0]) or float(np.max(e.structural)) or 1.0  # a structure at rest: scale by the peak
+    ratio = np.sqrt(np.asarray(e.structural) / e0)
     axes[0].semilogy(t, ratio, lw=1.0)
     axes[0].set_ylabel(r"$\sqrt{E/E_0}$")
     terms = {

@@ -388,7 +388,7 @@ def beam_section(quick, out):
 def work_precision(quick, out):
     from . import bench
 
-    records, targets = bench.run(out, size="tiny" if quick else "full", log=lambda *a: None)
+    records, targets = bench.run(out, size="tiny" if quick else "quick", log=lambda *a: None)
     rows = []
     sp = targets.get("exact_vs_fastest_scipy_at_rms_err_1e-10")
     if sp:
@@ -400,7 +400,7 @@ def work_precision(quick, out):
             rows.append((f"value_and_grad / forward, exact route ({k.split('_')[-1]} mode)", "-",
                          f"{targets[k]['ratio']:.1f}x", "target 4x"))
     text = ("Error against the exact route versus wall time per trajectory (after compilation), one line per "
-            "method; `jaxdamper bench` runs the full benchmark.")
+            "method, on scene 1; `jaxdamper bench` runs the full benchmark (three scenes, every method and tolerance).")
     return Section("work_precision", "Speed against accuracy", text, rows, "work_precision.png",
                    {"targets": targets, "n_records": len(records)})
 

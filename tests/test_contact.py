@@ -85,11 +85,12 @@ def test_clamped_kv_hybrid_matches_exact():
 
 
 def test_smooth_route_converges_as_eps_shrinks(ref5):
+    """(The model error is studied on purpose here, so the eps/penetration guard is off.)"""
     ts = jnp.linspace(0, 5.0, 201)
     ex = jd.simulate(ref5, jd.Exact(), ts=ts)
     d = float(ref5.damper.d)
     epss = np.array([1e-3, 1e-4, 1e-5]) * d
-    errs = [float(jnp.max(jnp.abs(jd.simulate(ref5, jd.Smooth(eps=e, rtol=1e-10, atol=1e-12), ts=ts).x1 - ex.x1)))
+    errs = [float(jnp.max(jnp.abs(jd.simulate(ref5, jd.Smooth(eps=e, rtol=1e-10, atol=1e-12, max_eps_ratio=None), ts=ts).x1 - ex.x1)))
             for e in epss]
     order = np.polyfit(np.log10(epss), np.log10(errs), 1)[0]
     assert order > 1.5, (errs, order)

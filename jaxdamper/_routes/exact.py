@@ -53,6 +53,9 @@ from .._trajectory import EnergyAccount, Impacts, Trajectory
 from .base import AbstractRoute
 
 _TWO_PI = 2.0 * jnp.pi
+_CONSISTENT = 1e-4  # largest replay Newton correction, as a fraction of the grid step (1e-6 refused
+# stiff contacts, omega1/omega >= 3000 with zeta1 = 0.2, whose switches agree with a tight hybrid solve to
+# 6e-9: experiments/stability_map.py; a diverging replay misses by a good part of a step)
 
 
 _MAX_DOUBLINGS = 24  # covers |A|_1 s up to 8 * 2^24; beam models ask for more (LinearModel.max_doublings)
@@ -97,7 +100,7 @@ def _advance(model, r, g, p, z, tau, dt_grid):
     of drifting from them (on ill-conditioned impact sequences the two would separate).
 
     Returns (time correction, corrected state before the reset, consistent): a correction
-    larger than 1e-6 of the grid step cannot come from a converged root, and marks the
+    larger than _CONSISTENT (1e-4) of the grid step cannot come from a converged root, and marks the
     switching sequence as inconsistent with the state."""
     A = model.A[r]
     zm = expm(A * tau) @ z
@@ -106,7 +109,7 @@ def _advance(model, r, g, p, z, tau, dt_grid):
     ell, dell = a @ zm, a @ dz
     use = dell != 0
     dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
-    consistent = jnp.abs(jax.lax.stop_gradient(dt)) <= 1e-6 * dt_grid
+    consistent = jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dt_grid
     dt = jnp.where(consistent, dt, 0.0)
     return dt, zm + dt * dz, consistent
 

@@ -119,12 +119,16 @@ class Hybrid(AbstractRoute):
     - `adjoint`: a diffrax adjoint (default `RecursiveCheckpointAdjoint()`; `ForwardMode()` is
       cheaper for a few parameters).
     - `root_rtol`, `root_atol`: tolerances of the event root finder (Newton on the dense output).
-    - `dtmax`: largest step (default none). Events are seen only as sign changes between step
-      ends, so a shallow re-contact (the impact mass leaving a wall slowly and touching it
-      again) that starts and ends inside one free-flight step is missed: a known failure,
-      found by `tests/test_properties.py` (a re-contact 1.6 ms long after a 1e-2 m/s exit
-      stepped over at rtol 1e-10). `dtmax` of a fraction of the contact period bounds what
-      can be missed; the exact route's graze check does not have this gap.
+    - `dtmax`: largest step; `"auto"` (the default) is a tenth of the contact period
+      2 pi/(omega1 sqrt(1 + mu)) for the Kelvin-Voigt family and none for the other laws; `None`
+      is no bound. Events are seen only as sign changes between step ends, so a re-contact that
+      starts and ends inside one free-flight step is missed. Without a bound this happened
+      silently: a shallow re-contact after a slow exit (`tests/test_properties.py`), and with
+      heavy contact damping (zeta1 >= 0.5, where the clamped contact releases while still
+      penetrated and touches again within a fraction of the contact period) whole contacts
+      were lost at rtol 1e-6 with 1e-2 errors in the RMS (`experiments/stability_map.py`). A
+      tenth of the contact period recovers the exact route's answer there to 1e-10; the exact
+      route's graze check does not have this gap.
     """
 
     solver: diffrax.AbstractSolver = diffrax.Tsit5()
@@ -135,7 +139,7 @@ class Hybrid(AbstractRoute):
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
     root_rtol: float = 1e-12
     root_atol: float = 1e-14
-    dtmax: float | None = None
+    dtmax: float | str | None = "auto"
 
     def __check_init__(self):
         for name in ("rtol", "atol"):
@@ -144,6 +148,21 @@ class Hybrid(AbstractRoute):
                 raise ValueError(f"Argument `{name}` must be in (0, 1), but is {v}.")
         if self.max_steps < 1 or self.max_segments < 1:
             raise ValueError("Arguments `max_steps` and `max_segments` must be >= 1.")
+        if isinstance(self.dtmax, str):
+            if self.dtmax != "auto":
+                raise ValueError(f"Argument `dtmax` must be a step in s, None or 'auto', but is {self.dtmax!r}.")
+        elif self.dtmax is not None and not isinstance(self.dtmax, jax.core.Tracer) and not float(self.dtmax) > 0:
+            raise ValueError(f"Argument `dtmax` must be > 0 (s), None or 'auto', but is {self.dtmax}.")
+
+    def step_bound(self, scene):
+        """The dtmax this route uses on `scene` (resolves "auto")."""
+        if not isinstance(self.dtmax, str):
+            return self.dtmax
+        law = scene.damper.contact
+        inner = law.law if isinstance(law, Clamped) else law
+        if not isinstance(inner, KelvinVoigt):
+            return None
+        return 0.1 * 2 * jnp.pi / (inner.omega1 * jnp.sqrt(1.0 + scene.damper.mu))
 
     def supports(self, scene):
         if scene.is_beam:
@@ -171,12 +190,30 @@ class Hybrid(AbstractRoute):
             reset = restitution_matrix(scene.damper.mu, law.alpha, y0.shape[0])
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
 
-        term = diffrax.ODETerm(system)
-        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=self.dtmax)
+        term = diffrax.ODETerm(lambda t, y, a: system(t, y, a[0]))
+        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=self.step_bound(scene))
         root = optx.Newton(rtol=self.root_rtol, atol=self.root_atol)
 
+        # A guard that starts a segment at zero and rising (a clamped contact released by its
+        # force while still penetrated) is watched as (l(t) - l(t0)) / (t - t0) instead: the same
+        # later roots, but no root at t0 itself and a positive start value, so that a re-contact
+        # inside the first step (l back to <= 0 before the step ends) is a sign change too. With
+        # l itself, diffrax compares sign(0) with the step end and the re-contact is lost
+        # (experiments/stability_map.py: whole sticking phases missed at zeta1 >= 0.5).
+        # (the quotient is multiplied by a short time tau so that its values stay below the
+        # guard's own near the root: the root finder's |f| < atol test then leaves the time
+        # tolerance in charge, as it is for the other guards)
+        scale0 = 0.5 * scene.damper.d + jnp.abs(scene.initial.v1 - scene.initial.v2) / scene.structure.omega + 1e-300
+        tau = 1e-6 / scene.structure.omega
+
         def cond(g):
-            return lambda t, y, args, **kw: system.guards(y, args)[g]
+            def fn(t, y, args, **kw):
+                r, ts0, l0, dl0, watch = args
+                ell = system.guards(y, r)[g]
+                dt = t - ts0
+                slope = tau * (ell - l0[g]) / jnp.where(dt > 0, dt, 1.0)
+                return jnp.where(watch[g], jnp.where(dt > 0, slope, tau * dl0[g]), ell)
+            return fn
 
         event = diffrax.Event([cond(0), cond(1)], root_finder=root, direction=False)
         guard_valid = jnp.array([[True, True], [True, False], [True, False]])
@@ -187,10 +224,11 @@ class Hybrid(AbstractRoute):
             dy = system(t0, y, r)
             dell = jax.jvp(lambda yy: system.guards(yy, r), (y,), (dy,))[1]
             immediate = (ell <= 0) & (dell < 0) & guard_valid[r] & ~done
+            watch = (jnp.abs(ell) <= 1e-10 * scale0) & (dell > 0)
             imm_any = jnp.any(immediate)
             t_end = jnp.where(done | imm_any, t0, t1)
             sol = diffrax.diffeqsolve(
-                term, self.solver, t0, t_end, None, y, args=r,
+                term, self.solver, t0, t_end, None, y, args=(r, t0, ell, dell, watch),
                 saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t0, t_end)),
                                             diffrax.SubSaveAt(t1=True)]),
                 stepsize_controller=controller, adjoint=self.adjoint, event=event,

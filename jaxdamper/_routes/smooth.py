@@ -33,6 +33,13 @@ class Smooth(AbstractRoute):
     - `solver`: a diffrax solver (default `Tsit5()`).
     - `rtol`, `atol`: PID tolerances (defaults 1e-8, 1e-10).
     - `max_steps`: step limit of the one solve (default 200000).
+    - `max_eps_ratio`: largest allowed ratio of `eps` to the mean penetration during contact
+      (default 0.05; `None` turns the check off). The model error grows like (eps/delta)^2
+      (measured on the reference scene: relative error about 0.1 (eps/delta)^2, i.e. 2.5e-4 at
+      the default), and the penetration delta ~ v/omega1 shrinks as the contact stiffens, so an
+      eps chosen from the clearance alone can be silently too wide for a stiff contact
+      (`experiments/stability_map.py`). The route measures the mean penetration (two extra
+      integrals of the solve) and raises, naming the eps it needs, rather than return that.
     """
 
     eps: float
@@ -40,10 +47,13 @@ class Smooth(AbstractRoute):
     rtol: float = 1e-8
     atol: float = 1e-10
     max_steps: int = eqx.field(static=True, default=200_000)
+    max_eps_ratio: float | None = eqx.field(static=True, default=0.05)
 
     def __check_init__(self):
         if not isinstance(self.eps, jax.core.Tracer) and not float(self.eps) > 0:
             raise ValueError(f"Argument `eps` must be > 0 (a length in m), but is {self.eps}.")
+        if self.max_eps_ratio is not None and not self.max_eps_ratio > 0:
+            raise ValueError(f"Argument `max_eps_ratio` must be > 0 or None, but is {self.max_eps_ratio}.")
 
     def supports(self, scene):
         if scene.is_beam:
@@ -77,19 +87,20 @@ class Smooth(AbstractRoute):
                 F = eps_f * jax.nn.softplus(F / eps_f)
             F = sig * F
             dV = jax.grad(lambda x: inner.potential(x, m))(dplus) * sig * dd
-            return F, F * dd - dV, inner.potential(dplus, m)
+            return F, F * dd - dV, inner.potential(dplus, m), sig, sig * dplus
 
         def field(t, y, args):
-            Fr, pr, _ = wall(y, 1.0)
-            Fl, pl, _ = wall(y, -1.0)
+            Fr, pr, _, sr, pnr = wall(y, 1.0)
+            Fl, pl, _, sl, pnl = wall(y, -1.0)
             f_ext = scene.forcing(t)
             fc = Fr - Fl
             a1 = (-st.c * y[1] - st.k * y[0] + f_ext + fc) / st.M
             a2 = -fc / m
             e_s = 0.5 * st.M * (y[1] ** 2 + st.omega**2 * y[0] ** 2)
-            return jnp.stack([y[1], a1, y[3], a2, st.c * y[1] ** 2, pr + pl, f_ext * y[1], y[0] ** 2, e_s])
+            return jnp.stack([y[1], a1, y[3], a2, st.c * y[1] ** 2, pr + pl, f_ext * y[1], y[0] ** 2, e_s,
+                              sr + sl, pnr + pnl])
 
-        y0 = jnp.concatenate([scene.initial.as_array(), jnp.zeros(5)])
+        y0 = jnp.concatenate([scene.initial.as_array(), jnp.zeros(7)])
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(field), self.solver, 0.0, scene.t1, None, y0,
             saveat=diffrax.SaveAt(ts=ts, t1=True),
@@ -102,6 +113,20 @@ class Smooth(AbstractRoute):
             "Raise Smooth(max_steps=...), widen eps, or use the exact or hybrid route.",
         )
         Y, y_end = sol.ys[:-1], sol.ys[-1]
+        if self.max_eps_ratio is not None:
+            # mean penetration while in contact, weighted by the smoothed indicator; a solve
+            # with (almost) no contact has nothing to check
+            in_contact = y_end[9]
+            mean_pen = y_end[10] / jnp.where(in_contact > 0, in_contact, 1.0)
+            ratio = eps / jnp.where(mean_pen > 0, mean_pen, jnp.inf)
+            touched = in_contact > 1e-12  # seconds of (smoothed) contact
+            t1 = eqx.error_if(
+                t1, touched & (ratio > self.max_eps_ratio),
+                f"Smooth route: eps is too wide for this contact: it exceeds {self.max_eps_ratio} of the mean "
+                "penetration during contact (the model error grows like (eps/penetration)^2; a stiff contact "
+                "penetrates little). Lower eps (about as ~ penetration / 20), use the exact or hybrid route, or pass "
+                "Smooth(max_eps_ratio=None) to accept the model error.",
+            )
         pe = jax.vmap(lambda y: wall(y, 1.0)[2] + wall(y, -1.0)[2])(Y)
         e_s = 0.5 * st.M * (Y[:, 1] ** 2 + st.omega**2 * Y[:, 0] ** 2)
         energy = EnergyAccount(e_s, 0.5 * m * Y[:, 3] ** 2, pe, Y[:, 4], Y[:, 5], Y[:, 6])

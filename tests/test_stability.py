@@ -1,0 +1,78 @@
+"""The stability map's worst corners at CI size (experiments/stability_map.py has the full map):
+each of jaxdamper's routes either returns the right answer or raises its clear error."""
+
+import math
+
+import pytest
+
+import jaxdamper as jd
+
+W = 2 * math.pi
+
+
+def scene(ratio, zeta1, periods):
+    law = jd.Clamped(jd.KelvinVoigt(ratio * W, zeta1))
+    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(0.05, 0.5 / W, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
+                    t1=periods)
+
+
+def rel(a, b):
+    return abs(float(a.rms_x1) - float(b.rms_x1)) / float(b.rms_x1)
+
+
+def test_exact_route_at_a_stiff_contact_agrees_with_a_tight_solve():
+    """omega1/omega = 3000, zeta1 = 0.2 (contact 3.2e-4 s long): the exact route (which refused
+    this before its replay tolerance was scaled, see exact._CONSISTENT) against Tsit5 at rtol
+    1e-10 with its default step bound. The map measured 4e-10 between them; 1e-8 leaves room
+    for the hybrid's tolerance."""
+    sc = scene(3000, 0.2, 1.0)
+    ex = jd.simulate(sc, jd.Exact(), n_save=2)
+    hy = jd.simulate(sc, jd.Hybrid(rtol=1e-10, atol=1e-12, max_steps=50_000), n_save=2)
+    assert int(ex.impacts.count) >= 5
+    assert rel(hy, ex) < 1e-8
+
+
+def test_exact_route_raises_where_it_cannot_resolve_the_sequence():
+    """omega1/omega = 3000, zeta1 = 2 (an overdamped, stiff, clamped contact that releases while
+    penetrated): the map finds no method that resolves it at rtol 1e-6 (the tight hybrid solve
+    fails too); the exact route must say so, not return a trajectory."""
+    with pytest.raises(Exception, match="Exact route: "):
+        jd.simulate(scene(3000, 2.0, 2.0), jd.Exact(), n_save=2)
+
+
+def test_hybrid_resolves_a_release_and_recontact_or_raises():
+    """omega1/omega = 300, zeta1 = 1 at rtol 1e-6: the clamped contact releases while still
+    penetrated and touches again 0.19 ms later, then sticks for 0.3 s. Before the hybrid route
+    watched guards that start a segment at zero (hybrid.py, `watch`), every solver stepped
+    over that re-contact and returned 2 contacts of 12 with the RMS off by 1.1e-2, silently.
+    Now the implicit solver finds all 12 (measured 1.6e-10 from the exact route; 1e-4 is the
+    map's threshold, 100 rtol); the explicit one either does too or raises its step-limit error
+    naming the implicit solver (it must not return anything else)."""
+    import diffrax
+
+    sc = scene(300, 1.0, 2.0)
+    ex = jd.simulate(sc, jd.Exact(), n_save=2)
+    kv = jd.simulate(sc, jd.Hybrid(solver=diffrax.Kvaerno5(), rtol=1e-6, atol=1e-8, max_steps=100_000), n_save=2)
+    assert int(kv.impacts.count) == int(ex.impacts.count) == 12
+    assert rel(kv, ex) < 1e-4
+    try:
+        ts = jd.simulate(sc, jd.Hybrid(rtol=1e-6, atol=1e-8, max_steps=100_000), n_save=2)
+    except Exception as err:  # noqa: BLE001
+        assert "segment solve failed" in str(err) and "implicit solver" in str(err)
+    else:
+        assert rel(ts, ex) < 1e-4
+
+
+def test_smooth_route_refuses_a_too_wide_eps_at_a_stiff_contact():
+    """omega1/omega = 1000: eps = 1e-4 d is 8e-6 m against a penetration of about 1e-4 m, a
+    model error of 1e-3 in the RMS (measured); the route raises and says what to change."""
+    sc = scene(1000, 0.2, 1.0)
+    with pytest.raises(Exception, match="eps is too wide for this contact"):
+        jd.simulate(sc, jd.Smooth(eps=1e-4 * float(sc.damper.d), rtol=1e-8, atol=1e-10), n_save=2)
+
+
+def test_bad_step_bound_is_named():
+    with pytest.raises(ValueError, match=r"Argument `dtmax` must be > 0"):
+        jd.Hybrid(dtmax=-1.0)
+    with pytest.raises(ValueError, match=r"Argument `dtmax` must be a step in s, None or 'auto'"):
+        jd.Hybrid(dtmax="fast")
