@@ -10,8 +10,9 @@ exact route. Bounds: x0 in [0.3, 0.6] m (0.6 = the tip), d in [0.1, 5] mm, zeta1
 
 1. A sweep of the raw objective on a grid (6 x0 x 7 d x 4 zeta1).
 2. `check_gradient` at the start points: is the raw gradient informative?
-3. L-BFGS on the raw objective and Adam on the log-normally smoothed objective (5% in each
-   parameter, 3 Gauss-Hermite nodes per parameter, 27 evaluations per step) from two starts.
+3. L-BFGS (30 steps) on the raw objective and Adam (lr 0.1, 80 steps) on the log-normally
+   smoothed objective (5% in each parameter, 2 Gauss-Hermite nodes per parameter, 8
+   evaluations per step) from two starts.
 4. Line sweeps of the raw objective through each end point along each parameter: an end point
    that is a minimum of the objective agrees with them.
 
@@ -59,7 +60,7 @@ def main(out, quick):
           f"{best['rms_tip']:.4e} at x0 {best['x0']:.3f}, d {1e3 * best['d']:.2f} mm, zeta1 {best['zeta1']} "
           f"({len(grid)} points, {res['sweep']['seconds']:.0f} s)")
 
-    smooth = jd.smoothed_objective(f_raw, {"x0": 0.05, "d": 0.05, "zeta1": 0.05}, order=3, relative=True)
+    smooth = jd.smoothed_objective(f_raw, {"x0": 0.05, "d": 0.05, "zeta1": 0.05}, order=2, relative=True)
     runs = []
     for start in ({"x0": 0.45, "d": 1e-3, "zeta1": 0.3}, {"x0": 0.55, "d": 3e-4, "zeta1": 1.0}):
         chk = jd.check_gradient(f_raw, start)
@@ -71,7 +72,7 @@ def main(out, quick):
                     r = jd.optimise(f_raw, start, bounds=BOUNDS, max_steps=15 if quick else 30)
                 else:
                     r = jd.optimise(smooth, start, optimiser=optax.adam(0.1), bounds=BOUNDS,
-                                    max_steps=15 if quick else 40)
+                                    max_steps=15 if quick else 80)
             end = {k: float(v) for k, v in r.optimum.items()}
             runs.append(dict(method=name, start=start, end=end, objective_end=r.value_end,
                              raw_at_end=float(f(end)), steps=r.steps, reason=r.reason, flagged_rough=bool(caught),
