@@ -117,3 +117,16 @@ def test_energy_integral_optimum_is_exact():
         P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.diag([0.5, 0.5, 0.0, 0.0]))
         y_star = -(P[2, 1] + P[2, 3]) / P[2, 2]
         assert abs(y_star - analytic.x20_opt_energy_integral(mu, z1, 1.0)) < 1e-9 * abs(y_star)
+
+
+def test_fig3_case_ii_decays_at_the_slow_mode_rate():
+    """Fig. 3 case II (mu = 0.01, zeta1 = 0.1 = sqrt(mu)): the text says the response with
+    x20 = x20* decays at 0.05 omega_a (zeta1/2, the rate of Eq. 17). The exact modes of Eqs. 5-6
+    decay at 0.0335 and 0.0665 (their mean is zeta1/2 to O(mu)); the printed x20* leaves a part of
+    the slower one (Eq. 22's gap, test above), so the late rate is 0.0335, and `jaxdamper
+    reproduce` fits 0.0333 to the simulation (its report). The rates are eigenvalues, exact to
+    round-off; the assertion leaves 1e-3 for the 4-digit quotation."""
+    lam = np.roots(analytic.char_poly_exact(0.01, 0.1))
+    rates = sorted({round(-r, 12) for r in lam.real})
+    assert abs(rates[0] - 0.0335) < 1e-3 and abs(rates[1] - 0.0665) < 1e-3
+    assert rates[0] < 0.7 * 0.05

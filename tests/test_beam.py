@@ -172,3 +172,54 @@ def test_scene_file_and_cli_modes(tmp_path):
     # omega_i = beta_i^2 sqrt(EI / (rho S l^4)) from Table 1 (not the paper's 138.2 rad/s)
     assert abs(w[0] - BLEVINS[0] ** 2 * math.sqrt(7e10 * 2.7e-8 / (2700 * 3.6e-4 * 0.6**4))) < 1e-9 * w[0]
     assert out["modal_mass"][0] == pytest.approx(2700 * 3.6e-4 * 0.6, rel=1e-12)
+
+
+def test_rotating_base_term_is_the_southwell_stiffening():
+    """Eq. 29's rotating-base term (off by default): its modal matrix is symmetric and positive
+    definite (it is -(P W')' with P = (l - x)(a + (l + x)/2) > 0 on [0, l), whose boundary terms
+    vanish at the clamp and the free end), and per unit modal mass its first entry is the
+    Southwell coefficient of a uniform cantilever on a hub of radius 0, 1.1933 (the Rayleigh
+    quotient of the first non-rotating mode, the value tabulated in the rotating-beam
+    literature; 1e-4 is the quotation's precision). One rotating mode then oscillates at
+    sqrt(omega_1^2 + 1.1933 phi_dot^2): the simulated tip follows that sine to 1e-11 (round-off
+    of the exact route, measured 4e-13)."""
+    beta = B.frequency_roots(3)
+    K = np.asarray(B.rotation_stiffness(beta, 0.6, 0.0))
+    assert np.max(np.abs(K - K.T)) < 1e-10 * np.max(np.abs(K))
+    assert np.all(np.linalg.eigvalsh(K) > 0)
+    assert abs(K[0, 0] / 0.6 - 1.1933) < 1e-4
+    Ka = np.asarray(B.rotation_stiffness(beta, 0.6, 0.1))
+    assert Ka[0, 0] > K[0, 0]  # a hub stiffens further
+    pd = 200.0
+    sc = jd.io.table1_scene(t1=0.02, structure={"modes": 1, "zeta": 0.0, "phi_dot": pd}, damper={"d": 1.0})
+    ts = jnp.linspace(0.0, 0.02, 201)
+    tip = np.asarray(jd.simulate(sc, ts=ts).tip)
+    wr = math.sqrt(float(sc.structure.omega[0]) ** 2 + K[0, 0] / 0.6 * pd**2)
+    pred = tip[1] / math.sin(wr * float(ts[1])) * np.sin(wr * np.asarray(ts))
+    assert np.max(np.abs(tip - pred)) < 1e-11 * np.max(np.abs(tip))
+    still = jd.io.table1_scene(t1=0.02, structure={"modes": 1, "zeta": 0.0}, damper={"d": 1.0})
+    assert not still.structure.rotating and sc.structure.rotating
+
+
+def test_gradient_descent_on_the_beam_finds_the_sweep_optimum():
+    """CI size of experiments/beam_design.py (which optimises x0, d and zeta1 together): the
+    clearance of the Table 1 damper for the tip RMS over the first 0.05 s. The raw objective is
+    rough in d (a cliff where contact stops, near 1.6 mm, and wiggles before it: L-BFGS on it
+    stalls, measured in the experiment), so Adam descends its 5% log-normal smoothing from
+    d = 1 mm. Measured: Adam ends at 1.44 mm, 0.08% above the best point of a sweep of the same
+    smoothed objective (1.41 mm); the tolerance 0.5% is the sweep's resolution (8% spacing in
+    d), and the end point must lie inside the sweep's best bracket."""
+    import optax
+
+    sc = jd.io.table1_scene(t1=0.05)
+    f = jd.objective_fn(sc, "rms-tip", jd.Exact(max_events=256))
+    sm = jd.smoothed_objective(f, {"d": 0.05}, order=4, relative=True)
+    smj = jax.jit(sm)
+    ds = np.geomspace(0.8e-3, 1.8e-3, 11)
+    sweep = np.array([float(smj({"d": d})) for d in ds])
+    res = jd.optimise(sm, {"d": 1e-3}, optimiser=optax.adam(0.1), bounds={"d": (1e-4, 5e-3)}, max_steps=25)
+    assert res.value_end <= 1.005 * sweep.min(), (res.optimum, res.value_end, sweep.min())
+    k = int(np.argmin(sweep))
+    assert ds[max(k - 1, 0)] <= res.optimum["d"] <= ds[min(k + 1, len(ds) - 1)], (res.optimum, ds[k])
+    bare = float(jd.simulate(jd.io.table1_scene(t1=0.05, damper={"d": 10.0}), n_save=2).rms_tip)
+    assert res.value_end < 0.96 * bare  # the damper helps: about 5% over this window
