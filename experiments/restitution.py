@@ -18,19 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-import jaxdamper as jd
+import jaxdamper  # noqa: F401  (x64)
 from jaxdamper import analytic
+from jaxdamper.reproduce import single_impact as _single_impact
 
 MU = 0.05
 
 
 def single_impact(beta, clamped):
-    zeta1 = beta / math.sqrt(1 + MU)
-    law = jd.KelvinVoigt(1.0, zeta1)
-    scene = jd.Scene(jd.SDOF(1.0, 1e-5, 0.0), jd.ImpactDamper(MU, 1e-3, jd.Clamped(law) if clamped else law),
-                     jd.InitialState(0.0, 0.0, 5e-4, 1.0), t1=12.0)
-    imp = jd.simulate(scene, jd.Exact(max_events=8), n_save=2).impacts.as_list()[0]
-    return -imp["v_rel_after"] / imp["v_rel_before"], imp["t_end"] - imp["t_start"]
+    return _single_impact(beta, clamped, MU)
 
 
 def main(out):

@@ -83,3 +83,26 @@ def test_exact_and_hybrid_routes_agree(scene):
     b = jd.simulate(scene, jd.Hybrid(rtol=1e-10, atol=1e-12, dtmax=dtmax), n_save=2)
     assert int(a.impacts.count) == int(b.impacts.count)
     assert abs(float(a.rms_x1) - float(b.rms_x1)) < 1e-6 * float(a.rms_x1)
+
+
+@SETTINGS
+@given(scenes(clamped=True))
+def test_a_clearance_wider_than_the_motion_recovers_the_bare_oscillator(scene):
+    """d -> infinity: with the clearance wider than twice any relative excursion in free flight
+    (|y(t)| <= |y0| + |v2| t1 + |v1|/omega_d + ...), no contact happens and x1 is the damped
+    oscillator's closed form; agreement to 1e-12 of the amplitude (the matrix exponential's
+    round-off over 3 periods)."""
+    st_ = scene.structure
+    ini = scene.initial
+    w, z = float(st_.omega), float(st_.zeta)
+    wd = w * math.sqrt(1 - z * z)
+    amp = abs(float(ini.v1)) / wd + abs(float(ini.x1))
+    d = 2.0 * (abs(float(ini.x2)) + abs(float(ini.v2)) * float(scene.t1) + amp) * 1.5
+    wide = jd.Scene(st_, jd.ImpactDamper(scene.damper.mu, d, scene.damper.contact), ini, scene.t1)
+    ts = jnp.linspace(0.0, float(scene.t1), 61)
+    tr = jd.simulate(wide, ts=ts)
+    t = np.asarray(ts)
+    x0, v0 = float(ini.x1), float(ini.v1)
+    bare = np.exp(-z * w * t) * (x0 * np.cos(wd * t) + (v0 + z * w * x0) / wd * np.sin(wd * t))
+    assert int(tr.impacts.count) == 0
+    assert np.max(np.abs(np.asarray(tr.x1) - bare)) < 1e-12 * amp
