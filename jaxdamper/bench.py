@@ -5,7 +5,10 @@
 
 Scenes (experiments/scenes/): 1 `reference` (SDOF free decay, unclamped Kelvin-Voigt, 20
 periods), 1c `reference_clamped` (the same, clamped), 2 `forced` (harmonic forcing near
-resonance, 50 periods). Methods: jaxdamper exact; hybrid with Tsit5, Dopri5, Dopri8, Kvaerno5;
+resonance, 50 periods), 3 `table1_beam` (the Table 1 cantilever, 4 modes, 0.05 N s at the tip,
+0.2 s; its error is in the tip RMS, and its baselines are scipy with events on the scene's own
+piecewise-linear model, `scipy_model_run`; the hybrid and smooth routes do not take beams).
+Methods: jaxdamper exact; hybrid with Tsit5, Dopri5, Dopri8, Kvaerno5;
 smooth (Tsit5) at eps = 1e-3 d and 1e-4 d; scipy `solve_ivp` RK45, DOP853, Radau, LSODA on the
 discontinuous right-hand side and restarted at events (what a user would otherwise write).
 Tolerances rtol = 1e-3 ... 1e-12 (atol = 1e-2 rtol, in m and m/s); --quick: scene 1 only,
@@ -47,7 +50,9 @@ def scene_dicts() -> dict:
                   "resonance, F = 0.2 N at Omega = omega, 50 periods.",
                   initial={"x1": 0.0, "v1": 0.0, "x2": 0.0, "v2": 0.0}, t1=50.0,
                   forcing={"kind": "harmonic", "F": 0.2, "Omega": 2 * math.pi, "phase": 0.0})
-    return {"reference": ref, "reference_clamped": clamped, "forced": forced}
+    beam = json.loads(json.dumps(jd.io.TABLE1_SCENE))
+    beam["name"] = "table1_beam"
+    return {"reference": ref, "reference_clamped": clamped, "forced": forced, "table1_beam": beam}
 
 
 def scenes(quick):
@@ -156,6 +161,56 @@ def scipy_run(scene, method, rtol, events):
 
 
 # ---------------------------------------------------------------- jaxdamper
+def scipy_model_run(scene, method, rtol):
+    """scipy `solve_ivp` with terminal events on the scene's own piecewise-linear model
+    (`_model.linear_model`: z' = A_r z per regime, guards min of two linear forms, resets):
+    the baseline for scenes the SDOF right-hand side above does not cover (the beam).
+    Returns (x1, v1, x2, v2, integral of the output squared) at t1, and the evaluations."""
+    from scipy.integrate import solve_ivp
+
+    from ._model import linear_model
+
+    mdl = linear_model(scene)
+    A, pieces, sign, valid = (np.asarray(getattr(mdl, k)) for k in ("A", "pieces", "sign", "valid"))
+    target, reset = np.asarray(mdl.target), np.asarray(mdl.reset)
+    c_tip, c_x1, c_v1 = (np.asarray(getattr(mdl, k)) for k in ("c_tip", "c_x1", "c_v1"))
+    n = A.shape[1]
+    t1 = float(scene.t1)
+    z = np.asarray(mdl.z0, dtype=float)
+    t, r, acc, nfev = 0.0, 0, 0.0, 0
+    for _ in range(100_000):
+        Ar = A[r]
+
+        def f(t, y, Ar=Ar):
+            zz = y[:n]
+            return np.concatenate([Ar @ zz, [(c_tip @ zz) ** 2]])
+
+        events = []
+        for g in range(2):
+            if valid[r, g]:
+                def ev(t, y, r=r, g=g):
+                    zz = y[:n]
+                    return sign[r, g] * min(pieces[r, g, 0] @ zz, pieces[r, g, 1] @ zz)
+                ev.terminal, ev.direction = True, -1
+                events.append((g, ev))
+        sol = solve_ivp(f, (t, t1), np.concatenate([z, [acc]]), method=method, rtol=rtol, atol=1e-2 * rtol,
+                        events=[e for _, e in events])
+        nfev += int(sol.nfev)
+        if sol.status == -1:
+            raise RuntimeError(sol.message)
+        y = sol.y[:, -1]
+        z, acc, t = y[:n], y[n], float(sol.t[-1])
+        if sol.status == 0:
+            break
+        fired = [g for (g, _), te in zip(events, sol.t_events) if len(te)]
+        g = fired[0]
+        z = reset[r, g] @ z
+        r = int(target[r, g])
+        if t >= t1:
+            break
+    return np.array([c_x1 @ z, c_v1 @ z, z[2], z[3], acc]), nfev
+
+
 def jd_route(method, rtol, eps_rel, scene):
     import diffrax
 
@@ -228,9 +283,10 @@ def run(out, quick=False, log=print, size=None):
     for sname, scene in scenes(quick).items():
         if only is not None and sname not in only:
             continue
+        beam = scene.is_beam
         ref, t_exact, c_exact = time_it(lambda: jd_final(scene, jd_route("exact", None, None, scene)), 5)
-        rms_ref, z_ref = float(ref.rms_x1), state_of(ref)
-        vscale = abs(float(scene.initial.v1)) or 1.0
+        rms_ref, z_ref = float(ref.rms_tip), state_of(ref)
+        vscale = abs(float(ref.v1[0])) or 1.0  # the structure's initial velocity (at the damper on a beam)
 
         def rec(method, rtol, rms, z, ms, comp, steps, error=None):
             r = dict(scene=sname, method=method, rtol=rtol, err_rms=None, err_state=None, ms_per_trajectory=ms,
@@ -245,7 +301,7 @@ def run(out, quick=False, log=print, size=None):
             log(f"{sname:18s} {method:28s} rtol {rtol!s:7s} {ms:9.2f} ms  {e}")
 
         rec("jaxdamper exact", None, rms_ref, z_ref, 1e3 * t_exact, c_exact, int(ref.n_events))
-        for solver in hybrid_solvers:
+        for solver in [] if beam else hybrid_solvers:  # the beam runs on the exact route only
             for rtol in rtols:
                 name = f"jaxdamper hybrid {solver}"
                 try:
@@ -253,7 +309,7 @@ def run(out, quick=False, log=print, size=None):
                     rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, int(tr.n_events))
                 except Exception as err:  # noqa: BLE001 - a failing method is a result
                     rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
-        if not isinstance(scene.damper.contact, jd.Restitution):
+        if not beam and not isinstance(scene.damper.contact, jd.Restitution):
             for eps_rel in eps_rels:
                 for rtol in rtols[1:]:
                     name = f"jaxdamper smooth Tsit5 eps={eps_rel:g}d"
@@ -264,7 +320,7 @@ def run(out, quick=False, log=print, size=None):
                         rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
         t1 = float(scene.t1)
         for method in scipy_methods:
-            for events in (True, False):
+            for events in (True,) if beam else (True, False):
                 name = f"scipy {method} {'events' if events else 'discontinuous'}"
                 slow = False
                 for rtol in rtols:
@@ -273,13 +329,15 @@ def run(out, quick=False, log=print, size=None):
                         continue
                     try:
                         t0 = time.perf_counter()
-                        y, nfev = scipy_run(scene, method, rtol, events)
+                        run_ = (lambda: scipy_model_run(scene, method, rtol)) if beam else \
+                            (lambda: scipy_run(scene, method, rtol, events))
+                        y, nfev = run_()
                         t = time.perf_counter() - t0
                         reps = [t]
                         if t < 2.0:
                             for _ in range(2):
                                 t0 = time.perf_counter()
-                                scipy_run(scene, method, rtol, events)
+                                run_()
                                 reps.append(time.perf_counter() - t0)
                         rec(name, rtol, math.sqrt(y[4] / t1), y[:4], 1e3 * statistics.median(reps), 0.0, nfev)
                         slow = t > 30

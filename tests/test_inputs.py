@@ -118,12 +118,14 @@ def test_hybrid_step_limit_says_what_to_do():
 
 
 def test_ill_conditioned_impact_sequence_raises():
-    """Table 1's contact seen by the beam's first mode (zeta1 = 0.77, omega1/omega = 14) with
-    the unclamped law: after the first contacts the impact mass sticks to the wall and chatters;
-    the exact route cannot reproduce a switch from its state and says so instead of returning
-    a drifting trajectory (the clamped law runs this scene: tests/test_beam.py)."""
-    law = jd.KelvinVoigt(6172.133998483677, 0.7715167498104595)
-    scene = jd.Scene(jd.SDOF(0.1527272682036405, 430.6713891832127, 0.02), jd.ImpactDamper(0.01375, 1e-3, law),
-                     jd.InitialState(0.0, 0.335, 0.0, 0.335), t1=0.1)
+    """A stiff, overdamped, clamped contact (omega1/omega = 3000, zeta1 = 2: it releases while
+    still penetrated and touches again, over and over): no method of the stability map resolves
+    it (the tight hybrid solve fails too); the exact route cannot reproduce a switch from its
+    state and says so instead of returning a drifting trajectory. (The Table 1 contact with the
+    unclamped law, which this test used before the replay tolerance was scaled, now runs and
+    agrees with a tight solve: tests/test_stability.py.)"""
+    law = jd.Clamped(jd.KelvinVoigt(3000 * 2 * math.pi, 2.0))
+    scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(0.05, 0.5 / (2 * math.pi), law),
+                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=2.0)
     with pytest.raises(Exception, match="impact sequence is ill-conditioned"):
         jd.simulate(scene, n_save=2)

@@ -76,3 +76,22 @@ def test_bad_step_bound_is_named():
         jd.Hybrid(dtmax=-1.0)
     with pytest.raises(ValueError, match=r"Argument `dtmax` must be a step in s, None or 'auto'"):
         jd.Hybrid(dtmax="fast")
+
+
+def test_table1_contact_unclamped_agrees_with_a_tight_solve():
+    """Table 1's contact seen by the beam's first mode (zeta1 = 0.77, omega1/omega = 14) with the
+    unclamped law: the impact mass sticks to the wall and chatters (13 contacts in 0.1 s). The
+    exact route refused it as ill-conditioned while its replay tolerance was 1e-6 of a grid
+    step; it runs now and agrees with Kvaerno5 at rtol 1e-10 with steps of at most 1/20 of the
+    contact period (measured 2e-10; 1e-8 leaves the hybrid's tolerance room)."""
+    import diffrax
+
+    law = jd.KelvinVoigt(6172.133998483677, 0.7715167498104595)
+    sc = jd.Scene(jd.SDOF(0.1527272682036405, 430.6713891832127, 0.02), jd.ImpactDamper(0.01375, 1e-3, law),
+                  jd.InitialState(0.0, 0.335, 0.0, 0.335), t1=0.1)
+    ex = jd.simulate(sc, jd.Exact(), n_save=2)
+    period = 2 * math.pi / (6172.133998483677 * math.sqrt(1.01375))
+    hy = jd.simulate(sc, jd.Hybrid(solver=diffrax.Kvaerno5(), rtol=1e-10, atol=1e-13, dtmax=0.05 * period,
+                                   max_steps=200_000, max_segments=1024), n_save=2)
+    assert int(ex.impacts.count) == int(hy.impacts.count) == 13
+    assert rel(hy, ex) < 1e-8

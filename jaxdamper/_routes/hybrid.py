@@ -195,24 +195,23 @@ class Hybrid(AbstractRoute):
         root = optx.Newton(rtol=self.root_rtol, atol=self.root_atol)
 
         # A guard that starts a segment at zero and rising (a clamped contact released by its
-        # force while still penetrated) is watched as (l(t) - l(t0)) / (t - t0) instead: the same
-        # later roots, but no root at t0 itself and a positive start value, so that a re-contact
-        # inside the first step (l back to <= 0 before the step ends) is a sign change too. With
-        # l itself, diffrax compares sign(0) with the step end and the re-contact is lost
-        # (experiments/stability_map.py: whole sticking phases missed at zeta1 >= 0.5).
-        # (the quotient is multiplied by a short time tau so that its values stay below the
-        # guard's own near the root: the root finder's |f| < atol test then leaves the time
-        # tolerance in charge, as it is for the other guards)
+        # force while still penetrated) is watched as (l(t) - l(t0)) max(1, tau/(t - t0))
+        # instead: the same roots after t0, but none at t0 itself and a positive start value
+        # l'(t0) tau, so that a re-contact inside the first step (l back to <= 0 before the step
+        # ends) is a sign change too. With l itself, diffrax compares sign(0) with the step end
+        # and the re-contact is lost (experiments/stability_map.py: whole sticking phases missed
+        # at zeta1 >= 0.5). Beyond tau (1e-6 of the structure's period) the watched function is
+        # l - l(t0), with the scale the root finder's |f| < atol test expects.
         scale0 = 0.5 * scene.damper.d + jnp.abs(scene.initial.v1 - scene.initial.v2) / scene.structure.omega + 1e-300
-        tau = 1e-6 / scene.structure.omega
+        tau = 1e-6 * 2 * jnp.pi / scene.structure.omega
 
         def cond(g):
             def fn(t, y, args, **kw):
                 r, ts0, l0, dl0, watch = args
                 ell = system.guards(y, r)[g]
                 dt = t - ts0
-                slope = tau * (ell - l0[g]) / jnp.where(dt > 0, dt, 1.0)
-                return jnp.where(watch[g], jnp.where(dt > 0, slope, tau * dl0[g]), ell)
+                lifted = (ell - l0[g]) * jnp.maximum(1.0, tau / jnp.where(dt > 0, dt, 1.0))
+                return jnp.where(watch[g], jnp.where(dt > 0, lifted, tau * dl0[g]), ell)
             return fn
 
         event = diffrax.Event([cond(0), cond(1)], root_finder=root, direction=False)
