@@ -33,14 +33,12 @@ import numpy as np
 import optax
 
 import jaxdamper as jd
+from jaxdamper.reproduce import clearance_scene
 
 W = 2 * math.pi
 
 
-def scene(mu, d, periods=20.0):
-    law = jd.Clamped(jd.KelvinVoigt(50 * W, 0.1))
-    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(mu, d, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
-                    t1=periods)
+scene = clearance_scene  # the Fig. 6 scene, shared with `jaxdamper reproduce`
 
 
 def main(out, quick):

@@ -31,17 +31,10 @@ import numpy as np
 
 import jaxdamper as jd
 from jaxdamper import analytic as an
+from jaxdamper.reproduce import linear_scene, slow_rates
 
 
-def linear_scene(mu, z1, t1, x20=0.0):
-    return jd.Scene(jd.SDOF(1.0, 1.0, 0.0), jd.ImpactDamper(mu, 0.0, jd.KelvinVoigt(1.0, z1)),
-                    jd.InitialState(0.0, 1.0, x20, 1.0), t1=t1)
-
-
-def rates(mu, z1):
-    """Decay rates of the exact modes, slowest first (one per conjugate pair)."""
-    lam = np.roots(an.char_poly_exact(mu, z1))
-    return sorted({round(-r, 12) for r in lam.real})
+rates = slow_rates  # decay rates of the exact modes, slowest first (shared with `jaxdamper reproduce`)
 
 
 def numeric_optimum(mu, z1, objective, t1, x0):

@@ -18,7 +18,6 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None):
     The same call runs on one CPU, on several GPUs, or on several hosts: only the mesh grows
     (on CPU, `XLA_FLAGS=--xla_force_host_platform_device_count=N` splits the cores into N
     devices)."""
-    names = list(params)
     arrays = {k: np.asarray(v, dtype=np.float64).reshape(-1) for k, v in params.items()}
     n = {a.shape[0] for a in arrays.values()}
     if len(n) != 1:

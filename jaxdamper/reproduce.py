@@ -146,7 +146,6 @@ def fig3(quick, out):
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8), sharey=True)
     rows, data = [], []
-    claims = {"I": None, "II": 0.05, "III": None}
     for ax, (case, z1) in zip(axes, (("I", 0.05), ("II", 0.1), ("III", 0.3))):
         for x20, lab in ((0.0, "x20 = 0"), (an.x20_opt_paper(mu, z1, 1.0), "x20 = x20* (Eqs. 21-23)")):
             tr = jd.simulate(linear_scene(mu, z1, t1, x20), n_save=1501)
@@ -167,7 +166,7 @@ def fig3(quick, out):
         rows.append((f"case {case}: sqrt(E/E0) at omega t = {t1:.0f}, x20 = 0 vs x20*",
                      "x20* lower",
                      f"{a['final']:.3g} vs {b['final']:.3g}", ""))
-    rows.append(("case II late decay rate of sqrt(E/E0) with x20*", f"{claims['II']} omega (zeta1/2)",
+    rows.append(("case II late decay rate of sqrt(E/E0) with x20*", "0.05 omega (zeta1/2)",
                  f"{by[('II', True)]['late_rate']:.4f} omega", "the slowest exact mode's rate is "
                  f"{slow_rates(mu, 0.1)[0]:.4f}"))
     z = 0.3

@@ -41,8 +41,6 @@ from .._model import (
     RIGHT,
     V1,
     V2,
-    X1,
-    U,
     LinearModel,
     initial_regime,
     linear_model,

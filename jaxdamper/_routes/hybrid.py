@@ -126,9 +126,10 @@ class Hybrid(AbstractRoute):
       silently: a shallow re-contact after a slow exit (`tests/test_properties.py`), and with
       heavy contact damping (zeta1 >= 0.5, where the clamped contact releases while still
       penetrated and touches again within a fraction of the contact period) whole contacts
-      were lost at rtol 1e-6 with 1e-2 errors in the RMS (`experiments/stability_map.py`). A
-      tenth of the contact period recovers the exact route's answer there to 1e-10; the exact
-      route's graze check does not have this gap.
+      were lost at rtol 1e-6 with 1e-2 errors in the RMS (`experiments/stability_map.py`). The
+      second failure is fixed by watching guards that start a segment at zero (`run`), not by
+      the bound; the bound covers the first (a dip inside a long free-flight step). The exact
+      route's graze check has neither gap.
     """
 
     solver: diffrax.AbstractSolver = diffrax.Tsit5()

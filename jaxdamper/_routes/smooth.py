@@ -39,7 +39,7 @@ class Smooth(AbstractRoute):
       the default), and the penetration delta ~ v/omega1 shrinks as the contact stiffens, so an
       eps chosen from the clearance alone can be silently too wide for a stiff contact
       (`experiments/stability_map.py`). The route measures the mean penetration (two extra
-      integrals of the solve) and raises, naming the eps it needs, rather than return that.
+      integrals of the solve) and raises rather than return that.
     """
 
     eps: float
@@ -124,7 +124,7 @@ class Smooth(AbstractRoute):
                 t1, touched & (ratio > self.max_eps_ratio),
                 f"Smooth route: eps is too wide for this contact: it exceeds {self.max_eps_ratio} of the mean "
                 "penetration during contact (the model error grows like (eps/penetration)^2; a stiff contact "
-                "penetrates little). Lower eps (about as ~ penetration / 20), use the exact or hybrid route, or pass "
+                "penetrates little). Lower eps below a twentieth of the penetration, use the exact or hybrid route, or pass "
                 "Smooth(max_eps_ratio=None) to accept the model error.",
             )
         pe = jax.vmap(lambda y: wall(y, 1.0)[2] + wall(y, -1.0)[2])(Y)
