@@ -26,15 +26,9 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jax.scipy.linalg import expm as _expm
-
-
-def expm(A):
-    """Matrix exponential with room for long stiff segments: jax's default of 16 squarings
-    returns NaN once the 1-norm passes ~3.5e5 (a beam's fourth mode over a few ms)."""
-    return _expm(A, max_squarings=64)
 
 from .._contact import KelvinVoigt, is_kelvin_voigt_family
+from .._linalg import expm, mm, mv
 from .._model import (
     FREE,
     LEFT,
@@ -78,18 +72,18 @@ def van_loan(A, z, s, max_doublings=_MAX_DOUBLINGS):
     bot = jnp.concatenate([jnp.zeros((n, n)), -A.T], axis=1)
     F = expm(jnp.concatenate([top, bot], axis=0) * h)
     Phi = F[:n, :n]
-    G = F[:n, n:] @ Phi.T
+    G = mm(F[:n, n:], Phi.T)
 
     def double(i, c):
         Phi, G = c
-        G2 = G + Phi @ G @ Phi.T
-        return jnp.where(i < k, Phi @ Phi, Phi), jnp.where(i < k, G2, G)
+        G2 = G + mm(mm(Phi, G), Phi.T)
+        return jnp.where(i < k, mm(Phi, Phi), Phi), jnp.where(i < k, G2, G)
 
     Phi, G = jax.lax.fori_loop(0, max_doublings, double, (Phi, G))
     G = eqx.error_if(G, k_needed > max_doublings,
                      f"Exact route: a segment is longer than the Gramian's {max_doublings} doublings cover "
                      "(|A| t > 8 * 2^doublings); shorten t1.")
-    return Phi @ z, (scale**2) * G
+    return mv(Phi, z), (scale**2) * G
 
 
 def _advance(model, r, g, p, z, tau, dt_grid):
@@ -101,10 +95,10 @@ def _advance(model, r, g, p, z, tau, dt_grid):
     larger than _CONSISTENT (1e-4) of the grid step cannot come from a converged root, and marks the
     switching sequence as inconsistent with the state."""
     A = model.A[r]
-    zm = expm(A * tau) @ z
+    zm = mv(expm(A * tau), z)
     a = model.pieces[r, g, p]
-    dz = A @ zm
-    ell, dell = a @ zm, a @ dz
+    dz = mv(A, zm)
+    ell, dell = jnp.sum(a * zm), jnp.sum(a * dz)
     use = dell != 0
     dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
     consistent = jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dt_grid
@@ -127,20 +121,23 @@ def _grid_steps(model: LinearModel, scene, n_grid):
     return dts
 
 
-def _guard_values(model, r, Z):
-    """Guard values, rates and second rates at states Z (k, n) in regime r: each (k, 2)."""
-    P = model.pieces[r]  # (2 guards, 2 pieces, n)
-    A = model.A[r]
-    dZ = Z @ A.T
-    ddZ = dZ @ A.T
-    vals = jnp.einsum("gpn,kn->kgp", P, Z)
-    idx = jnp.argmin(vals, axis=-1)  # active piece
-    take = lambda x: jnp.take_along_axis(x, idx[..., None], axis=-1)[..., 0]  # noqa: E731
-    sgn = model.sign[r]
-    ell = sgn * take(vals)
-    dell = sgn * take(jnp.einsum("gpn,kn->kgp", P, dZ))
-    ddell = sgn * take(jnp.einsum("gpn,kn->kgp", P, ddZ))
-    return ell, dell, ddell, idx
+def _guard_values(GD, sign, Z):
+    """Guard values, rates and second rates at states Z (k, n) of one regime: each (k, 2).
+    GD (2 guards, 2 pieces, 3, n) holds the pieces' rows for the value and its two rates; a
+    guard is the smaller of its two pieces."""
+    W = jnp.sum(GD[None] * Z[:, None, None, None, :], axis=-1)  # (k, 2, 2, 3)
+    second = W[:, :, 1, 0] < W[:, :, 0, 0]
+    W = jnp.where(second[..., None], W[:, :, 1], W[:, :, 0])  # (k, 2, 3)
+    return sign * W[..., 0], sign * W[..., 1], sign * W[..., 2]
+
+
+def _taylor_table(A, order=None):
+    """[A^j / j!]_{j <= order}, (order + 1, n, n)."""
+    order = _TAYLOR_ORDER if order is None else order
+    out = [jnp.eye(A.shape[0], dtype=A.dtype)]
+    for j in range(1, order + 1):
+        out.append(mm(out[-1], A) / j)
+    return jnp.stack(out)
 
 
 def _hermite_min(a, b, da, db, h):
@@ -163,13 +160,30 @@ def _hermite_coeffs(a, b, da, db, h):
     return c2, c3
 
 
-def _taylor_propagate(A, s, z, order=12):
+_TAYLOR_ORDER = 12
+
+
+def _poly3(C, s):
+    """Values and first two derivatives at s of polynomials with coefficients C (..., m+1),
+    lowest degree first (Horner)."""
+    m = C.shape[-1] - 1
+    p = C[..., m]
+    dp = jnp.zeros_like(p)
+    ddp = jnp.zeros_like(p)
+    for k in range(m - 1, -1, -1):
+        ddp = ddp * s + 2 * dp
+        dp = dp * s + p
+        p = p * s + C[..., k]
+    return p, dp, ddp
+
+
+def _taylor_propagate(A, s, z, order=_TAYLOR_ORDER):
     r"""$e^{As}z$ by a Taylor polynomial (Horner); used only within one search interval, where
     $\rho(A)s \le 2\pi/n_{grid}$, so the truncation error is below (2 pi/n_grid)^13/13!, 2e-20
     relative at n_grid = 32 (7e-12 at n_grid = 8). The replay recomputes every state with expm."""
     out = z
     for k in range(order, 0, -1):
-        out = z + (s / k) * (A @ out)
+        out = z + (s / k) * mv(A, out)
     return out
 
 
@@ -252,23 +266,30 @@ class Exact(AbstractRoute):
         dts = _grid_steps(model, scene, self.n_grid)
         ks = jnp.arange(K + 1, dtype=jnp.float64)
         P = jax.vmap(lambda A, dt: jax.vmap(lambda k: expm(A * k * dt))(ks))(model.A, dts)
+        # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
+        # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
+        # interval the state and every guard are polynomials in the time s since a grid state,
+        # each a single contraction with that state (no chains of small products in the loop)
+        TP = jax.vmap(_taylor_table)(model.A)  # (3, 13, n, n)
+        GC = jnp.sum(model.pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, 2, 13, n)
+        GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
 
         def next_event(t, z, r):
             dt = dts[r]
-            A = model.A[r]
 
-            def ell_at(g, s, z_a):
-                zs = _taylor_propagate(A, s, z_a)
-                P = model.pieces[r, g]  # (2 pieces, n)
-                dz = A @ zs
-                vals = P @ zs
-                k = jnp.argmin(vals)
+            def ell_at(g, s, C):
+                """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
+                rate, active piece (the guard is the smaller piece)."""
+                vals, dvals, ddvals = _poly3(C, s)
+                k = (vals[1] < vals[0]).astype(jnp.int64)
+                pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
                 sg = model.sign[r, g]
-                return sg * vals[k], sg * (P[k] @ dz), sg * (P[k] @ (A @ dz)), k
+                return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), k
 
-            def refine(g, z_a, h, a, b, da, db, kind):
-                """Root in [0, h] of guard g from grid state z_a, or inf. kind: 0 sign change,
-                1 interior minimum (graze candidate), 2 leaving at once, 3 start excursion."""
+            def refine(g, C, h, a, b, da, db, kind):
+                """Root in [0, h] of guard g (pieces' polynomials C from a grid state), or inf.
+                kind: 0 sign change, 1 interior minimum (graze candidate), 2 leaving at once,
+                3 start excursion; -1 not flagged."""
                 tol = 1e-12 * h
                 c2, c3 = _hermite_coeffs(a, b, da, db, h)
                 # extremum of the cubic as the start for the exact extremum (kinds 1 and 3)
@@ -287,31 +308,31 @@ class Exact(AbstractRoute):
                     f, df = cub(sr)
                     sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
                 need_ext = (kind == 1) | (kind == 3)
-                dfun = lambda s: ell_at(g, s, z_a)[1:3]  # noqa: E731
+                dfun = lambda s: ell_at(g, s, C)[1:3]  # noqa: E731
                 s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
-                l_ext = ell_at(g, s_ext, z_a)[0]
+                l_ext = ell_at(g, s_ext, C)[0]
                 lo = jnp.where(kind == 3, s_ext, 0.0)
                 hi = jnp.where(kind == 1, s_ext, h)
                 has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
                 # start the root search at the cubic's root in the bracket (bisection-safe)
                 root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
-                fun = lambda s: ell_at(g, s, z_a)[0:2]  # noqa: E731
+                fun = lambda s: ell_at(g, s, C)[0:2]  # noqa: E731
                 need_root = (kind == 0) | (need_ext & has)
                 root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
                 root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
                 root = jnp.where(kind == 2, 0.0, root)
                 has = has | (kind == 3)
-                piece = ell_at(g, root, z_a)[3]
+                piece = ell_at(g, root, C)[3]
                 return jnp.where(has, root, jnp.inf), piece
 
             def cond(c):
                 return ~c[3]
 
             def body(c):
-                tc, zc, first, done, t_ev, g_ev, p_ev = c
-                Z = P[r] @ zc  # (K+1, n)
+                tc, zc, first = c[0], c[1], c[2]
+                Z = mv(P[r], zc)  # (K+1, n)
                 tk = tc + ks * dt
-                ell, dell, ddell, _ = _guard_values(model, r, Z)
+                ell, dell, ddell = _guard_values(GD[r], model.sign[r], Z)
                 a, b = ell[:-1], ell[1:]
                 da, db = dell[:-1], dell[1:]
                 curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
@@ -332,24 +353,13 @@ class Exact(AbstractRoute):
                 kstar = jnp.argmax(anyk)
                 found_any = jnp.any(anyk)
                 z_a = Z[kstar]
+                C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
 
-                def no_refine(_):
-                    return jnp.asarray(jnp.inf), jnp.zeros((), dtype=jnp.int64)
-
-                # refine only the guards flagged in the first flagged interval
-                out = [
-                    jax.lax.cond(
-                        flag[kstar, g],
-                        lambda _, g=g: refine(
-                            g, z_a, dt, a[kstar, g], b[kstar, g], da[kstar, g], db[kstar, g], kind[kstar, g]
-                        ),
-                        no_refine,
-                        None,
-                    )
-                    for g in range(2)
-                ]
-                roots = jnp.stack([o[0] for o in out])
-                pieces = jnp.stack([o[1] for o in out])
+                # refine both guards of the first flagged interval at once (a guard that is not
+                # flagged there skips its Newton loops and is discarded)
+                roots, pieces = jax.vmap(
+                    lambda g, C_, a_, b_, da_, db_, kd: refine(g, C_, dt, a_, b_, da_, db_, kd)
+                )(jnp.arange(2), C, a[kstar], b[kstar], da[kstar], db[kstar], jnp.where(flag[kstar], kind[kstar], -1))
                 roots = jnp.where(flag[kstar], roots, jnp.inf)
                 gbest = jnp.argmin(roots)
                 tbest = tk[kstar] + roots[gbest]
@@ -360,11 +370,12 @@ class Exact(AbstractRoute):
                 z_next = Z[adv]
                 done_now = hit | (t_next >= t1)
                 t_ev = jnp.where(hit, tbest, jnp.inf)
-                return t_next, z_next, jnp.asarray(False), done_now, t_ev, gbest, pieces[gbest]
+                s_ev = jnp.where(hit, roots[gbest], 0.0)
+                return t_next, z_next, jnp.asarray(False), done_now, t_ev, gbest, pieces[gbest], z_a, s_ev
 
-            init = (t, z, jnp.asarray(True), jnp.asarray(False), jnp.inf, jnp.asarray(0), jnp.asarray(0))
+            init = (t, z, jnp.asarray(True), jnp.asarray(False), jnp.inf, jnp.asarray(0), jnp.asarray(0), z, 0.0)
             out = jax.lax.while_loop(cond, body, init)
-            return out[4], out[5], out[6]
+            return out[4:]
 
         def ev_cond(c):
             i, t, z, r, done, *_ = c
@@ -372,17 +383,17 @@ class Exact(AbstractRoute):
 
         def ev_body(c):
             i, t, z, r, done, T, Gd, Pc, Zs = c
-            t_ev, g, p = next_event(t, z, r)
+            t_ev, g, p, z_a, s_ev = next_event(t, z, r)
             hit = jnp.isfinite(t_ev)
-            # polish the root with the replay's own propagator (two Newton steps, quadratic
-            # convergence from the interval search's ~1e-6 grid-step accuracy to round-off), so
-            # the replay finds it consistent
-            tau = jnp.where(hit, t_ev - t, 0.0)
-            for _ in range(2):
-                dt, zm, _ = _advance(model, r, g, p, z, tau, jnp.inf)
-                tau = tau + dt
-            t_ev = t + tau
-            zp = model.reset[r, g] @ zm
+            # the state at the switch, from the grid state by the same Taylor polynomial the
+            # root was found on (the root is converged to 1e-12 of a grid step; the replay's
+            # Newton step from its own matrix exponential then corrects by round-off only)
+            U = mv(TP[r], z_a)  # (13, n)
+            zm = U[-1]
+            for j in range(_TAYLOR_ORDER - 1, -1, -1):
+                zm = zm * s_ev + U[j]
+            t_ev = jnp.where(hit, t_ev, t)
+            zp = mv(model.reset[r, g], zm)
             rn = model.target[r, g]
             T = T.at[i].set(jnp.where(hit, t_ev, jnp.inf))
             Gd = Gd.at[i].set(g)
@@ -481,7 +492,7 @@ class Exact(AbstractRoute):
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
             zm = jnp.where(ok, keep_value(zm_search, zm), zm)
             G = G + dt * jnp.outer(zm, zm)
-            zp = model.reset[r_prev, g] @ zm
+            zp = mv(model.reset[r_prev, g], zm)
             rn = model.target[r_prev, g]
             new = (
                 jnp.where(ok, t_e, t_prev),
@@ -572,11 +583,11 @@ def _quadratic_integrals(model: LinearModel, G, regime):
     contact = regime != FREE
     a = jnp.zeros_like(model.c_v1).at[V2].set(1.0) - model.c_v1  # relative velocity
     out = {
-        "x1sq": model.c_x1 @ G @ model.c_x1,
-        "tipsq": model.c_tip @ G @ model.c_tip,
+        "x1sq": jnp.sum(model.c_x1 * mv(G, model.c_x1)),
+        "tipsq": jnp.sum(model.c_tip * mv(G, model.c_tip)),
         "energy": 0.5 * jnp.sum(model.Q_energy * G),
         "d_struct": jnp.sum(model.Q_diss * G),
-        "d_contact": jnp.where(contact, model.m * model.c1_over_m * (a @ G @ a), 0.0),
+        "d_contact": jnp.where(contact, model.m * model.c1_over_m * jnp.sum(a * mv(G, a)), 0.0),
         "w_ext": jnp.sum(model.P_ext * G) if model.forced else jnp.zeros(()),
     }
     return out
