@@ -4,8 +4,43 @@ Importing jaxdamper enables float64 in JAX (`jax_enable_x64`): every accuracy cl
 package needs it, and it never computes silently in float32.
 """
 
+import os as _os
+
 import jax as _jax
 
+
+def _tune_xla_cpu():
+    """Keep XLA:CPU from handing small reductions to YNNPACK.
+
+    jaxlib 0.10 routes reduce fusions to YNNPACK, whose fixed cost per call (tens of us)
+    swamps the 5x5 products of the exact route: the reference scene took 7.9 ms per
+    trajectory with it and 2.6 ms without (a sweep of 100 clearances: 31 and 244 per second;
+    experiments/results/bench_targets.json). So, unless XLA_FLAGS already names the option, the
+    backend has not started yet, or JAXDAMPER_XLA_FLAGS=0, importing jaxdamper appends
+    `--xla_cpu_experimental_ynn_fusion_type=` (no YNNPACK fusions) to XLA_FLAGS. Only for the
+    jaxlib minor version where it was measured: XLA aborts on a flag it does not know."""
+    if _os.environ.get("JAXDAMPER_XLA_FLAGS", "1") == "0":
+        return False
+    flags = _os.environ.get("XLA_FLAGS", "")
+    if "ynn_fusion_type" in flags:
+        return False
+    try:
+        import jaxlib
+
+        version = tuple(int(v) for v in jaxlib.__version__.split(".")[:2])
+        from jax._src import xla_bridge
+
+        if xla_bridge.backends_are_initialized():
+            return False
+    except Exception:  # noqa: BLE001 - an unknown jax layout: leave the flags alone
+        return False
+    if version != (0, 10):
+        return False
+    _os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_experimental_ynn_fusion_type=").strip()
+    return True
+
+
+XLA_TUNED = _tune_xla_cpu()
 _jax.config.update("jax_enable_x64", True)
 
 from . import analytic as analytic  # noqa: E402

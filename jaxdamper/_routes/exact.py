@@ -26,6 +26,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._contact import KelvinVoigt, is_kelvin_voigt_family
 from .._linalg import expm, mm, mv
@@ -164,17 +165,19 @@ _TAYLOR_ORDER = 12
 
 
 def _poly3(C, s):
-    """Values and first two derivatives at s of polynomials with coefficients C (..., m+1),
+    """Values and first three derivatives at s of polynomials with coefficients C (..., m+1),
     lowest degree first (Horner)."""
     m = C.shape[-1] - 1
     p = C[..., m]
     dp = jnp.zeros_like(p)
     ddp = jnp.zeros_like(p)
+    d3p = jnp.zeros_like(p)
     for k in range(m - 1, -1, -1):
+        d3p = d3p * s + 3 * ddp
         ddp = ddp * s + 2 * dp
         dp = dp * s + p
         p = p * s + C[..., k]
-    return p, dp, ddp
+    return p, dp, ddp, d3p
 
 
 def _taylor_propagate(A, s, z, order=_TAYLOR_ORDER):
@@ -188,7 +191,7 @@ def _taylor_propagate(A, s, z, order=_TAYLOR_ORDER):
 
 
 def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
-    """Safeguarded Newton for a root of `fun` (returns f, f') in [lo, hi] with sign(f(lo)) =
+    """Safeguarded Newton for a root of `fun` (returns f, f', f'') in [lo, hi] with sign(f(lo)) =
     `flo`, started at `s0`; bisects whenever a Newton step leaves the bracket. Skipped
     (returns s0) where `active` is False."""
 
@@ -198,22 +201,146 @@ def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
 
     def body(c):
         lo, hi, s, it, _ = c
-        f, df = fun(s)
+        f, df, ddf = fun(s)
         same = jnp.sign(f) == flo
         lo = jnp.where(same, s, lo)
         hi = jnp.where(same, hi, s)
         step = f / jnp.where(df != 0, df, 1.0)
         sn = s - step
         bad = (df == 0) | ~jnp.isfinite(sn) | (sn <= lo) | (sn >= hi)
+        # a Newton step leaves an error of about |f''/(2 f')| step^2: stop once that is below
+        # tol (saves the last, confirming iteration); bisection steps stop on the bracket width
+        predicted = 0.5 * jnp.abs(ddf / jnp.where(df != 0, df, 1.0)) * step**2
         sn = jnp.where(bad, 0.5 * (lo + hi), sn)
         sn = jnp.where(f == 0, s, sn)
-        done = (f == 0) | (jnp.abs(sn - s) <= tol) | ((hi - lo) <= tol)
+        done = (f == 0) | (jnp.abs(sn - s) <= tol) | ((hi - lo) <= tol) | (~bad & (predicted <= tol))
         return lo, hi, sn, it + 1, done
 
     s0 = jnp.clip(s0, lo, hi)
     s0 = jnp.where((s0 > lo) & (s0 < hi), s0, 0.5 * (lo + hi))
     lo, hi, s, it, done = jax.lax.while_loop(cond, body, (lo, hi, s0, jnp.asarray(0), ~active))
     return s
+
+
+_FORMS = ("x1sq", "tipsq", "energy", "d_struct", "d_contact", "w_ext")
+_N_GRID_REPLAY = 32  # the replay's step: 1/32 of each regime's shortest period, whatever n_grid is
+_K_REPLAY = 32  # entries per table level
+_LEVELS = 6  # table levels: a segment may span 32^6 ~ 1e9 steps (3e7 of the fastest periods)
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+
+
+class _Tables(eqx.Module):
+    """Per-trajectory propagator and integral tables of the replay, differentiable in the
+    parameters (see `_replay_tables`)."""
+
+    h: jnp.ndarray  # (3,) step per regime
+    P: jnp.ndarray  # (L, 3, K+1, n, n): level l, entry k = e^{A k K^l h}
+    W: jnp.ndarray  # (L, 3, K+1, F, n, n): int_0^{k K^l h} e^{A^T t} Q_f e^{A t} dt
+    TP: jnp.ndarray  # (3, 13, n, n) A^j / j!
+    Q: jnp.ndarray  # (3, F, n, n) the quadratic forms
+
+
+def _forms(model: LinearModel):
+    """The quadratic forms integrated over the trajectory, per regime (3, F, n, n), in the
+    order of _FORMS: x1^2, tip^2, structural energy, structural dissipation rate, contact
+    dissipation rate (zero in free flight), external power."""
+    a = jnp.zeros_like(model.c_v1).at[V2].set(1.0) - model.c_v1  # relative velocity
+    Pext = model.P_ext if model.forced else jnp.zeros_like(model.Q_diss)
+    base = [jnp.outer(model.c_x1, model.c_x1), jnp.outer(model.c_tip, model.c_tip), 0.5 * model.Q_energy,
+            model.Q_diss, model.m * model.c1_over_m * jnp.outer(a, a), 0.5 * (Pext + Pext.T)]
+    Q = jnp.stack(base)
+    contact = jnp.asarray([0.0, 1.0, 1.0])
+    scale = jnp.ones((3, len(_FORMS))).at[:, 4].set(contact)
+    return Q[None] * scale[:, :, None, None]
+
+
+def _powers(M, K):
+    """[M^0, ..., M^K] for a batch of matrices M (..., n, n) -> (..., K+1, n, n), by doubling
+    (log2 K rounds of batched products)."""
+    eye = jnp.broadcast_to(jnp.eye(M.shape[-1], dtype=M.dtype), M.shape)
+    X = jnp.stack([eye, M], axis=-3)  # M^0 .. M^(m-1)
+    while X.shape[-3] < K + 1:
+        Mm = mm(X[..., -1, :, :], M)  # M^m
+        X = jnp.concatenate([X, mm(Mm[..., None, :, :], X)], axis=-3)  # M^m M^j = M^(m+j)
+    return X[..., : K + 1, :, :]
+
+
+def _replay_tables(model: LinearModel, h) -> _Tables:
+    r"""Tables that make every segment of the replay a handful of matrix-vector products.
+
+    A segment of length $\tau = (\sum_l d_l K^l)h + s$ (base-K digits $d_l$, $0 \le s < h$)
+    is propagated as $e^{As}\prod_l e^{A d_l K^l h}$ and its integrals $\int z^\top Q z\,dt$
+    accumulate piece by piece ($W(a+b) = W(a) + e^{A^\top a} W(b) e^{Aa}$; the pieces commute),
+    one table entry per level, so no segment needs a loop, a branch or a matrix exponential.
+    The remainder $s$ is a degree-12 Taylor polynomial, exact to $(2\pi/32)^{13}/13! \approx
+    2\times10^{-20}$ relative. $W(h)$ is one Van Loan exponential over one step, far too short
+    for the cancellation that long Van Loan segments suffer; longer integrals are sums of
+    congruent copies, so nothing cancels. All of it is differentiable in $A$ (the parameters)."""
+    K, L = _K_REPLAY, _LEVELS
+    n = model.n
+    Q = _forms(model)
+    P1 = jax.vmap(lambda A, dt: expm(A * dt))(model.A, h)  # (3, n, n)
+
+    def w_step(A, Qf, dt):  # int_0^dt e^{A^T t} Qf e^{A t} dt (Van Loan), Qf scaled to O(1)
+        c = jax.lax.stop_gradient(jnp.max(jnp.abs(Qf)))
+        c = jnp.where(c > 0, c, 1.0)
+        top = jnp.concatenate([-A.T, Qf / c], axis=1)
+        bot = jnp.concatenate([jnp.zeros((n, n)), A], axis=1)
+        F = expm(jnp.concatenate([top, bot], axis=0) * dt)
+        return c * mm(F[n:, n:].T, F[:n, n:])
+
+    W1 = jax.vmap(lambda A, Qr, dt: jax.vmap(lambda Qf: w_step(A, Qf, dt))(Qr))(model.A, Q, h)  # (3, F, n, n)
+    Ps, Ws = [], []
+    for _ in range(L):
+        P = _powers(P1, K)  # (3, K+1, n, n)
+        PT = jnp.swapaxes(P[:, :K], -1, -2)
+        terms = mm(mm(PT[:, :, None], W1[:, None]), P[:, :K, None])  # (3, K, F, n, n)
+        W = jnp.concatenate([jnp.zeros_like(terms[:, :1]), jnp.cumsum(terms, axis=1)], axis=1)
+        Ps.append(P)
+        Ws.append(W)
+        P1, W1 = P[:, K], W[:, K]
+    TP = jax.vmap(_taylor_table)(model.A)
+    return _Tables(h=h, P=jnp.stack(Ps), W=jnp.stack(Ws), TP=TP, Q=Q)
+
+
+def _quad(Wf, z):
+    """z^T W_f z for a stack of forms (F, n, n)."""
+    return jnp.sum(Wf * (z[:, None] * z[None, :]), axis=(-1, -2))
+
+
+def _segment(tb: _Tables, r, z, tau):
+    """State after a segment of length tau >= 0 in regime r from z, and the segment's integrals
+    (F,), from the tables; also whether tau is within the tables' reach. Branch-free and
+    loop-free, so that it batches under vmap without broadcasting the tables."""
+    K, L = _K_REPLAY, _LEVELS
+    h = tb.h[r]
+    tau = jnp.maximum(tau, 0.0)
+    n_steps = jnp.floor(jax.lax.stop_gradient(tau / h))
+    ok = n_steps < float(K) ** L
+    rest = jnp.minimum(n_steps, float(K) ** L - 1).astype(jnp.int64)
+    s = tau - n_steps * h
+    ints = jnp.zeros(tb.Q.shape[1], z.dtype)
+    for lvl in range(L):
+        d = rest % K
+        rest = rest // K
+        ints = ints + _quad(tb.W[lvl, r, d], z)
+        z = mv(tb.P[lvl, r, d], z)
+    # remainder: z(t) = sum_j U_j t^j on [0, s], its integrals by 8-point Gauss-Legendre (exact
+    # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
+    U = mv(tb.TP[r], z)  # (13, n)
+    tn = 0.5 * s * (1.0 + _GL_X)  # (8,)
+    V = tn[:, None] ** jnp.arange(_TAYLOR_ORDER + 1)[None, :]  # (8, 13)
+    Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
+    QZ = jnp.sum(tb.Q[r][None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
+    ints = ints + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
+    zs = U[-1]
+    for j in range(_TAYLOR_ORDER - 1, -1, -1):
+        zs = zs * s + U[j]
+    return zs, ints, ok
+
+
+def _integrals_dict(ints):
+    return {name: ints[..., i] for i, name in enumerate(_FORMS)}
 
 
 class Exact(AbstractRoute):
@@ -280,11 +407,11 @@ class Exact(AbstractRoute):
             def ell_at(g, s, C):
                 """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
                 rate, active piece (the guard is the smaller piece)."""
-                vals, dvals, ddvals = _poly3(C, s)
+                vals, dvals, ddvals, d3vals = _poly3(C, s)
                 k = (vals[1] < vals[0]).astype(jnp.int64)
                 pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
                 sg = model.sign[r, g]
-                return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), k
+                return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), sg * pick(d3vals), k
 
             def refine(g, C, h, a, b, da, db, kind):
                 """Root in [0, h] of guard g (pieces' polynomials C from a grid state), or inf.
@@ -308,7 +435,7 @@ class Exact(AbstractRoute):
                     f, df = cub(sr)
                     sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
                 need_ext = (kind == 1) | (kind == 3)
-                dfun = lambda s: ell_at(g, s, C)[1:3]  # noqa: E731
+                dfun = lambda s: ell_at(g, s, C)[1:4]  # noqa: E731 (f', f'', f''')
                 s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
                 l_ext = ell_at(g, s_ext, C)[0]
                 lo = jnp.where(kind == 3, s_ext, 0.0)
@@ -316,13 +443,13 @@ class Exact(AbstractRoute):
                 has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
                 # start the root search at the cubic's root in the bracket (bisection-safe)
                 root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
-                fun = lambda s: ell_at(g, s, C)[0:2]  # noqa: E731
+                fun = lambda s: ell_at(g, s, C)[0:3]  # noqa: E731
                 need_root = (kind == 0) | (need_ext & has)
                 root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
                 root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
                 root = jnp.where(kind == 2, 0.0, root)
                 has = has | (kind == 3)
-                piece = ell_at(g, root, C)[3]
+                piece = ell_at(g, root, C)[4]
                 return jnp.where(has, root, jnp.inf), piece
 
             def cond(c):
@@ -469,6 +596,9 @@ class Exact(AbstractRoute):
             """`value` as the value, the derivative of `x` as the derivative."""
             return value + (x - jax.lax.stop_gradient(x))
 
+        tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY))
+        n_forms = len(_FORMS)
+
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
             t_s, g, p, ok, zm_search = inp
@@ -477,21 +607,22 @@ class Exact(AbstractRoute):
             # derivative is the implicit-function-theorem sensitivity of the switching time. The
             # values are the search's own (one trajectory, computed once): two computations of an
             # ill-conditioned impact sequence that differ at round-off would separate.
-            def work(_):
-                dt, zm, consistent = _advance(model, r_prev, g, p, z_prev, tau, dts[r_prev])
-                _, G = van_loan(model.A[r_prev], z_prev, tau, model.max_doublings)
-                return dt, zm, consistent, G
-
-            def idle(_):
-                n = z_prev.shape[0]
-                return jnp.zeros_like(tau), jnp.zeros_like(z_prev), jnp.asarray(True), jnp.zeros((n, n), z_prev.dtype)
-
-            # the scan has max_events steps; only the first n_events do work (a real branch on
-            # CPU/GPU outside vmap, so the cost follows the number of events, not the bound)
-            dt, zm, consistent, G = jax.lax.cond(ok, work, idle, None)
+            # every step of the scan does the (cheap, branch-free) work and the idle steps
+            # beyond n_events are masked: a lax.cond here would, under vmap, broadcast the
+            # tables to the batch at every step (jax turns a batched cond into a select)
+            zm, ints, reach = _segment(tb, r_prev, z_prev, tau)
+            A = model.A[r_prev]
+            a = model.pieces[r_prev, g, p]
+            dz = mv(A, zm)
+            ell, dell = jnp.sum(a * zm), jnp.sum(a * dz)
+            use = ok & (dell != 0)
+            dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
+            consistent = (jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dts[r_prev]) & reach
+            dt = jnp.where(consistent, dt, 0.0)
+            zm = zm + dt * dz
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
             zm = jnp.where(ok, keep_value(zm_search, zm), zm)
-            G = G + dt * jnp.outer(zm, zm)
+            ints = ints + dt * _quad(tb.Q[r_prev], zm)
             zp = mv(model.reset[r_prev, g], zm)
             rn = model.target[r_prev, g]
             new = (
@@ -499,10 +630,10 @@ class Exact(AbstractRoute):
                 jnp.where(ok, zp, z_prev),
                 jnp.where(ok, rn, r_prev),
             )
-            return new, (t_e, zm, zp, r_prev, rn, jnp.where(ok, G, 0.0), consistent | ~ok)
+            return new, (t_e, zm, zp, r_prev, rn, jnp.where(ok, ints, 0.0), consistent | ~ok)
 
         z0 = model.z0
-        (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Gseg, consistent) = jax.lax.scan(
+        (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Iseg, consistent) = jax.lax.scan(
             step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid, Zs)
         )
         t1 = eqx.error_if(
@@ -513,15 +644,15 @@ class Exact(AbstractRoute):
             "depends on the parameters more finely than float64 resolves: shorten t1, or average "
             "over an ensemble of initial conditions (jaxdamper.ensemble_objective).",
         )
-        _, G_last = van_loan(model.A[r_last], z_last, t1 - t_last, model.max_doublings)
+        _, I_last, reach = _segment(tb, r_last, z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
-        seg_G = jnp.concatenate([Gseg, jnp.zeros((1,) + Gseg.shape[1:])])
-        seg_G = seg_G.at[n_ev].set(G_last)
+        seg_I = jnp.concatenate([Iseg, jnp.zeros((1, n_forms))])
+        seg_I = seg_I.at[n_ev].set(I_last)
         seg_regime = jnp.concatenate([r0[None], jnp.where(valid, rto, r_last)])
         seg_t0 = jnp.concatenate([jnp.zeros((1,)), jnp.where(valid, te, jnp.inf)])
         seg_z0 = jnp.concatenate([z0[None], zp])
 
-        quad = jax.vmap(lambda G, r: _quadratic_integrals(model, G, r))(seg_G, seg_regime)
+        quad = _integrals_dict(seg_I)
         # energy removed at each event (restitution resets, clamped releases)
         Hm = sum(mechanical_energy(model, zm, rfrom))
         Hp = sum(mechanical_energy(model, zp, rto))
@@ -532,10 +663,16 @@ class Exact(AbstractRoute):
         j = jnp.clip(jnp.searchsorted(seg_t0_sg, ts, side="right") - 1, 0, E)
 
         def at(t, j):
-            z, G = van_loan(model.A[seg_regime[j]], seg_z0[j], t - seg_t0[j], model.max_doublings)
-            return z, _quadratic_integrals(model, G, seg_regime[j])
+            z, ints, ok = _segment(tb, seg_regime[j], seg_z0[j], t - seg_t0[j])
+            return z, _integrals_dict(ints), ok
 
-        zs, part = jax.vmap(at)(ts, j)
+        zs, part, reach_ts = jax.vmap(at)(ts, j)
+        t1 = eqx.error_if(
+            t1,
+            ~(reach & jnp.all(reach_ts)),
+            f"Exact route: a segment without switches is longer than the replay's tables reach "
+            f"({_K_REPLAY}^{_LEVELS} steps of 1/{_N_GRID_REPLAY} of the fastest period); shorten t1.",
+        )
         csum = jax.tree_util.tree_map(lambda q: jnp.concatenate([jnp.zeros(1), jnp.cumsum(q)]), quad)
         cum = jax.tree_util.tree_map(lambda c, p: c[j] + p, csum, part)
         jumps_before = jnp.concatenate([jnp.zeros(1), jnp.cumsum(jump)])[j]
