@@ -97,5 +97,4 @@ def beam_linear_model(scene: Scene) -> LinearModel:
         z0=z0, c_tip=c_tip, Q_energy=Q, Q_diss=Qd, P_ext=P,
         omega_max=jnp.sqrt(jnp.max(jnp.abs(jnp.linalg.eigvalsh(0.5 * (K + K.T))))),
         mu_eff=dm.m * jnp.sum(psi0**2) / Mi,
-        max_doublings=32,
     )

@@ -3,8 +3,8 @@ r"""Small dense linear algebra written as fused elementwise work.
 XLA:CPU lowers every `dot` to a runtime GEMM call whose fixed cost (about 0.4 us measured
 here) dwarfs the arithmetic of a 4x4 product; the exact route does thousands of such products
 per trajectory. Written as broadcast-multiply-reduce, a product of small matrices fuses with its
-neighbours into one loop, and the Gramian doublings of `van_loan` went from 55 us to 9 us per
-call (`experiments/scaling.py` and the work-precision benchmark measure the route as a whole).
+neighbours into one loop: the Gramian doublings of the old Van Loan replay went from 55 us to 9
+us per call (`experiments/scaling.py` and the work-precision benchmark measure the route as a whole).
 
 `expm` is scaling and squaring with a degree-18 Taylor polynomial (Paterson-Stockmeyer, 7
 products) instead of jax's Pade-13: a Pade step needs a linear solve (a LAPACK call) and jax

@@ -45,10 +45,6 @@ class LinearModel(eqx.Module):
       $z^T P z$.
     - `omega_max`, `mu_eff`: the fastest free frequency and the effective mass ratio at the
       damper (they size the search grid).
-    - `max_doublings`: the Gramian's doubling loop length (a fixed masked loop, so its cost is
-      paid on every segment): 24 covers $\|A\|t \le 1.3\times10^8$, enough for SDOF scenes;
-      beams, whose stiff modes and long linear segments reach further, use 32. Exceeding it
-      raises an error.
     """
 
     A: jnp.ndarray
@@ -71,7 +67,6 @@ class LinearModel(eqx.Module):
     mu_eff: jnp.ndarray
     forced: bool = eqx.field(static=True)
     restitution: bool = eqx.field(static=True)
-    max_doublings: int = eqx.field(static=True, default=24)
 
     @property
     def n(self):

@@ -51,62 +51,6 @@ _CONSISTENT = 1e-4  # largest replay Newton correction, as a fraction of the gri
 # 6e-9: experiments/stability_map.py; a diverging replay misses by a good part of a step)
 
 
-_MAX_DOUBLINGS = 24  # covers |A|_1 s up to 8 * 2^24; beam models ask for more (LinearModel.max_doublings)
-
-
-def van_loan(A, z, s, max_doublings=_MAX_DOUBLINGS):
-    r"""State $e^{As}z$ and Gramian $\int_0^s e^{At}zz^\top e^{A^\top t}dt$ (Van Loan 1978).
-
-    The block exponential holds $e^{-A^\top s}$, which grows like $e^{\sigma s}$ for a decay
-    rate $\sigma$ and ruins the Gramian of a long segment by cancellation. So the block is
-    exponentiated over $s/2^k$ with $\|A\|_1 s/2^k \le 8$, and the Gramian doubled back,
-    $G(2s) = G(s) + e^{As}G(s)e^{A^\top s}$ (a fixed-length masked loop, differentiable)."""
-    n = A.shape[0]
-    scale = jax.lax.stop_gradient(jnp.max(jnp.abs(z)))
-    scale = jnp.where(scale > 0, scale, 1.0)
-    zh = z / scale
-    norm = jax.lax.stop_gradient(jnp.max(jnp.sum(jnp.abs(A), axis=0)) * jnp.abs(s))
-    k_needed = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 8.0))
-    k = jnp.clip(k_needed, 0, max_doublings)
-    h = s / 2.0**k
-    top = jnp.concatenate([A, jnp.outer(zh, zh)], axis=1)
-    bot = jnp.concatenate([jnp.zeros((n, n)), -A.T], axis=1)
-    F = expm(jnp.concatenate([top, bot], axis=0) * h)
-    Phi = F[:n, :n]
-    G = mm(F[:n, n:], Phi.T)
-
-    def double(i, c):
-        Phi, G = c
-        G2 = G + mm(mm(Phi, G), Phi.T)
-        return jnp.where(i < k, mm(Phi, Phi), Phi), jnp.where(i < k, G2, G)
-
-    Phi, G = jax.lax.fori_loop(0, max_doublings, double, (Phi, G))
-    G = eqx.error_if(G, k_needed > max_doublings,
-                     f"Exact route: a segment is longer than the Gramian's {max_doublings} doublings cover "
-                     "(|A| t > 8 * 2^doublings); shorten t1.")
-    return mv(Phi, z), (scale**2) * G
-
-
-def _advance(model, r, g, p, z, tau, dt_grid):
-    """State at a switch: $e^{A\tau}z$ corrected by one Newton step on the guard. Both passes
-    call this, so the replay reproduces the search's states and decisions to round-off instead
-    of drifting from them (on ill-conditioned impact sequences the two would separate).
-
-    Returns (time correction, corrected state before the reset, consistent): a correction
-    larger than _CONSISTENT (1e-4) of the grid step cannot come from a converged root, and marks the
-    switching sequence as inconsistent with the state."""
-    A = model.A[r]
-    zm = mv(expm(A * tau), z)
-    a = model.pieces[r, g, p]
-    dz = mv(A, zm)
-    ell, dell = jnp.sum(a * zm), jnp.sum(a * dz)
-    use = dell != 0
-    dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
-    consistent = jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dt_grid
-    dt = jnp.where(consistent, dt, 0.0)
-    return dt, zm + dt * dz, consistent
-
-
 def _grid_steps(model: LinearModel, scene, n_grid):
     """Grid step per regime: 1/n_grid of the shortest period present in that regime."""
     w = model.omega_max
@@ -180,16 +124,6 @@ def _poly3(C, s):
     return p, dp, ddp, d3p
 
 
-def _taylor_propagate(A, s, z, order=_TAYLOR_ORDER):
-    r"""$e^{As}z$ by a Taylor polynomial (Horner); used only within one search interval, where
-    $\rho(A)s \le 2\pi/n_{grid}$, so the truncation error is below (2 pi/n_grid)^13/13!, 2e-20
-    relative at n_grid = 32 (7e-12 at n_grid = 8). The replay recomputes every state with expm."""
-    out = z
-    for k in range(order, 0, -1):
-        out = z + (s / k) * mv(A, out)
-    return out
-
-
 def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
     """Safeguarded Newton for a root of `fun` (returns f, f', f'') in [lo, hi] with sign(f(lo)) =
     `flo`, started at `s0`; bisects whenever a Newton step leaves the bracket. Skipped
@@ -222,6 +156,8 @@ def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
     return s
 
 
+_STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
+# the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
 _FORMS = ("x1sq", "tipsq", "energy", "d_struct", "d_contact", "w_ext")
 _N_GRID_REPLAY = 32  # the replay's step: 1/32 of each regime's shortest period, whatever n_grid is
 _K_REPLAY = 32  # entries per table level
@@ -279,14 +215,15 @@ def _replay_tables(model: LinearModel, h) -> _Tables:
     K, L = _K_REPLAY, _LEVELS
     n = model.n
     Q = _forms(model)
-    P1 = jax.vmap(lambda A, dt: expm(A * dt))(model.A, h)  # (3, n, n)
+    h = jax.lax.stop_gradient(h)  # the step only organises the tables; results do not depend on it
+    P1 = jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, h)  # (3, n, n)
 
     def w_step(A, Qf, dt):  # int_0^dt e^{A^T t} Qf e^{A t} dt (Van Loan), Qf scaled to O(1)
         c = jax.lax.stop_gradient(jnp.max(jnp.abs(Qf)))
         c = jnp.where(c > 0, c, 1.0)
         top = jnp.concatenate([-A.T, Qf / c], axis=1)
         bot = jnp.concatenate([jnp.zeros((n, n)), A], axis=1)
-        F = expm(jnp.concatenate([top, bot], axis=0) * dt)
+        F = expm(jnp.concatenate([top, bot], axis=0) * dt, _STEP_SQUARINGS)
         return c * mm(F[n:, n:].T, F[:n, n:])
 
     W1 = jax.vmap(lambda A, Qr, dt: jax.vmap(lambda Qf: w_step(A, Qf, dt))(Qr))(model.A, Q, h)  # (3, F, n, n)
@@ -300,7 +237,11 @@ def _replay_tables(model: LinearModel, h) -> _Tables:
         Ws.append(W)
         P1, W1 = P[:, K], W[:, K]
     TP = jax.vmap(_taylor_table)(model.A)
-    return _Tables(h=h, P=jnp.stack(Ps), W=jnp.stack(Ws), TP=TP, Q=Q)
+    P_all = eqx.error_if(
+        jnp.stack(Ps), ~(jnp.all(jnp.isfinite(Ps[0])) & jnp.all(jnp.isfinite(Ws[0]))),
+        "Exact route: the matrix exponential of one grid step overflowed (a regime matrix far from "
+        "normal, or a non-finite parameter); check the scene's parameters.")
+    return _Tables(h=h, P=P_all, W=jnp.stack(Ws), TP=TP, Q=Q)
 
 
 def _quad(Wf, z):
@@ -308,23 +249,31 @@ def _quad(Wf, z):
     return jnp.sum(Wf * (z[:, None] * z[None, :]), axis=(-1, -2))
 
 
-def _segment(tb: _Tables, r, z, tau):
-    """State after a segment of length tau >= 0 in regime r from z, and the segment's integrals
-    (F,), from the tables; also whether tau is within the tables' reach. Branch-free and
-    loop-free, so that it batches under vmap without broadcasting the tables."""
+def _entries(tb: _Tables, r, tau):
+    """The table entries a segment of length tau (a value; no derivative flows here) in
+    regime r uses: (P entries (L, n, n), W entries (L, F, n, n), whole steps, within reach)."""
     K, L = _K_REPLAY, _LEVELS
-    h = tb.h[r]
-    tau = jnp.maximum(tau, 0.0)
-    n_steps = jnp.floor(jax.lax.stop_gradient(tau / h))
+    tau = jnp.maximum(jax.lax.stop_gradient(tau), 0.0)
+    n_steps = jnp.floor(tau / tb.h[r])
     ok = n_steps < float(K) ** L
     rest = jnp.minimum(n_steps, float(K) ** L - 1).astype(jnp.int64)
-    s = tau - n_steps * h
-    ints = jnp.zeros(tb.Q.shape[1], z.dtype)
+    Pe, We = [], []
     for lvl in range(L):
         d = rest % K
         rest = rest // K
-        ints = ints + _quad(tb.W[lvl, r, d], z)
-        z = mv(tb.P[lvl, r, d], z)
+        Pe.append(tb.P[lvl, r, d])
+        We.append(tb.W[lvl, r, d])
+    return jnp.stack(Pe), jnp.stack(We), n_steps, ok
+
+
+def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
+    """State after the segment from z, and its integrals (F,), given its table entries; tau
+    carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
+    s = jnp.maximum(tau, 0.0) - n_steps * tb.h[r]
+    ints = jnp.zeros(tb.Q.shape[1], z.dtype)
+    for lvl in range(_LEVELS):
+        ints = ints + _quad(We[lvl], z)
+        z = mv(Pe[lvl], z)
     # remainder: z(t) = sum_j U_j t^j on [0, s], its integrals by 8-point Gauss-Legendre (exact
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
     U = mv(tb.TP[r], z)  # (13, n)
@@ -336,6 +285,15 @@ def _segment(tb: _Tables, r, z, tau):
     zs = U[-1]
     for j in range(_TAYLOR_ORDER - 1, -1, -1):
         zs = zs * s + U[j]
+    return zs, ints
+
+
+def _segment(tb: _Tables, r, z, tau):
+    """State after a segment of length tau >= 0 in regime r from z, its integrals (F,), and
+    whether tau is within the tables' reach. Branch-free and loop-free, so that it batches
+    under vmap without broadcasting the tables."""
+    Pe, We, n_steps, ok = _entries(tb, r, tau)
+    zs, ints = _apply(tb, r, z, tau, Pe, We, n_steps)
     return zs, ints, ok
 
 
@@ -392,7 +350,7 @@ class Exact(AbstractRoute):
         E = self.max_events
         dts = _grid_steps(model, scene, self.n_grid)
         ks = jnp.arange(K + 1, dtype=jnp.float64)
-        P = jax.vmap(lambda A, dt: jax.vmap(lambda k: expm(A * k * dt))(ks))(model.A, dts)
+        P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
         # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
         # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
         # interval the state and every guard are polynomials in the time s since a grid state,
@@ -599,9 +557,20 @@ class Exact(AbstractRoute):
         tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY))
         n_forms = len(_FORMS)
 
+        # the table entries of every segment, gathered at once outside the scan (the search
+        # fixed the times): inside the scan, each step's gather would transpose to a scatter
+        # into the whole tables, and reverse mode would pay for the tables at every step
+        def regimes(r, g):
+            return model.target[r, g], r
+
+        _, r_before = jax.lax.scan(regimes, r0, Gd)
+        T_prev = jnp.concatenate([jnp.zeros(1), T[:-1]])
+        tau_s = jnp.where(valid, T - T_prev, 0.0)
+        Pe, We, n_steps, reach = jax.vmap(lambda r, tau: _entries(tb, r, tau))(r_before, tau_s)
+
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
-            t_s, g, p, ok, zm_search = inp
+            t_s, g, p, ok, zm_search, Pe_i, We_i, n_i, reach_i = inp
             tau = jnp.where(ok, t_s - t_prev, 0.0)
             # t_s is the search's converged time, so this correction is ~round-off in value; its
             # derivative is the implicit-function-theorem sensitivity of the switching time. The
@@ -610,14 +579,14 @@ class Exact(AbstractRoute):
             # every step of the scan does the (cheap, branch-free) work and the idle steps
             # beyond n_events are masked: a lax.cond here would, under vmap, broadcast the
             # tables to the batch at every step (jax turns a batched cond into a select)
-            zm, ints, reach = _segment(tb, r_prev, z_prev, tau)
+            zm, ints = _apply(tb, r_prev, z_prev, tau, Pe_i, We_i, jnp.where(ok, n_i, 0.0))
             A = model.A[r_prev]
             a = model.pieces[r_prev, g, p]
             dz = mv(A, zm)
             ell, dell = jnp.sum(a * zm), jnp.sum(a * dz)
             use = ok & (dell != 0)
             dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
-            consistent = (jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dts[r_prev]) & reach
+            consistent = (jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dts[r_prev]) & reach_i
             dt = jnp.where(consistent, dt, 0.0)
             zm = zm + dt * dz
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
@@ -634,7 +603,7 @@ class Exact(AbstractRoute):
 
         z0 = model.z0
         (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Iseg, consistent) = jax.lax.scan(
-            step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid, Zs)
+            step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid, Zs, Pe, We, n_steps, reach)
         )
         t1 = eqx.error_if(
             t1,
@@ -713,21 +682,6 @@ def is_linear(scene) -> bool:
     if isinstance(d, jax.core.Tracer) or not isinstance(scene.damper.contact, KelvinVoigt):
         return False
     return float(d) == 0.0
-
-
-def _quadratic_integrals(model: LinearModel, G, regime):
-    """Integrals over a segment from its Gramian G = int z z^T dt."""
-    contact = regime != FREE
-    a = jnp.zeros_like(model.c_v1).at[V2].set(1.0) - model.c_v1  # relative velocity
-    out = {
-        "x1sq": jnp.sum(model.c_x1 * mv(G, model.c_x1)),
-        "tipsq": jnp.sum(model.c_tip * mv(G, model.c_tip)),
-        "energy": 0.5 * jnp.sum(model.Q_energy * G),
-        "d_struct": jnp.sum(model.Q_diss * G),
-        "d_contact": jnp.where(contact, model.m * model.c1_over_m * jnp.sum(a * mv(G, a)), 0.0),
-        "w_ext": jnp.sum(model.P_ext * G) if model.forced else jnp.zeros(()),
-    }
-    return out
 
 
 def impacts_from_events(restitution, te, zm, zp, rfrom, rto, valid, r0, z0, c_v1=None):
