@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import statistics
 import time
 from pathlib import Path
@@ -376,14 +377,15 @@ def measure_targets(records, quick, log, tiny=False):
                                   speedup=s["ms_per_trajectory"] / h["ms_per_trajectory"]))
         t["hybrid_vs_scipy_at_matched_error"] = dict(best=max(pairs, key=lambda p: p["speedup"]) if pairs else None,
                                                      target=10)
-    # throughput: a 1000-clearance sweep on the exact route
+    # throughput: a 1000-clearance sweep on the exact route, one device (this process) and
+    # sharded over one CPU device per core (a child process: the device count is fixed when
+    # the backend starts)
     if not tiny:
         n = 200 if quick else 1000
-        d = jnp.linspace(0.5, 1.5, n) * sc.damper.d
-        f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
-        sweep = jax.jit(jax.vmap(lambda x: f({"d": x})))
-        _, tsw, csw = time_it(lambda: jax.block_until_ready(sweep(d)), 1)
-        t["sweep"] = dict(n=n, seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw, target=10_000)
+        t["sweep"] = dict(sweep_throughput(n), target=10_000)
+        cores = os.cpu_count() or 1
+        if cores > 1:
+            t["sweep_sharded"] = dict(sweep_throughput_child(n, cores), target=10_000)
     # gradient cost ratio, exact and hybrid
     p = jd.get_params(sc, ["zeta1", "x20", "d"])
     cases = (("exact", jd.Exact(max_events=256), "reverse"), ("exact", jd.Exact(max_events=256), "forward"),
@@ -401,6 +403,35 @@ def measure_targets(records, quick, log, tiny=False):
                                          compile_forward_s=cf, compile_grad_s=cg,
                                          target=4 if label == "exact" else 6)
     return _log_targets(t, log)
+
+
+def sweep_throughput(n, sharded=False):
+    """Trajectories per second of an n-clearance sweep of scene 1 on the exact route (RMS
+    objective): one jitted vmap, or `jd.sweep` over every local device."""
+    sc = jd.io.reference_scene()
+    d = np.linspace(0.5, 1.5, n) * float(sc.damper.d)
+    f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
+    if sharded:
+        run = lambda: jax.block_until_ready(jd.sweep(f, {"d": d}))  # noqa: E731
+    else:
+        batch = jax.jit(jax.vmap(lambda x: f({"d": x})))
+        dj = jnp.asarray(d)
+        run = lambda: jax.block_until_ready(batch(dj))  # noqa: E731
+    _, tsw, csw = time_it(run, 3)
+    return dict(n=n, devices=len(jax.devices()) if sharded else 1, seconds=tsw, trajectories_per_s=n / tsw,
+                compile_s=csw)
+
+
+def sweep_throughput_child(n, devices):
+    """`sweep_throughput(n, sharded=True)` in a child process with `devices` CPU devices."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}").strip()
+    code = f"import json; from jaxdamper import bench; print(json.dumps(bench.sweep_throughput({n}, sharded=True)))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _log_targets(t, log):
