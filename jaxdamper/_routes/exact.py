@@ -9,16 +9,27 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
    tested for a sign change of every guard $\ell$ and, with the exact derivatives at both ends,
    for an interior minimum (a grazing candidate); a candidate is resolved by locating the
    extremum exactly (Newton on $\dot\ell$) and testing its sign, so a contact whose entry and
-   exit fall inside one interval is not missed. Brackets are refined by safeguarded Newton.
-2. **Replay** (differentiable, a fixed-length `lax.scan` over `max_events`). Each segment is
-   propagated by one matrix exponential from the previous switch, and the switching time is
-   corrected by one Newton step $t_e \leftarrow \tilde t_e - \ell/\dot\ell$. At a converged root
-   this step leaves the value unchanged and gives exactly the implicit-function-theorem
-   derivative $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$, chained through the resets.
+   exit fall inside one interval is not missed. Within an interval the guard is a degree-12
+   polynomial in time (the Taylor series of $e^{A s}$ from the grid state, tabulated once per
+   trajectory), and brackets are refined by safeguarded Newton on it.
+2. **Replay** (differentiable, a fixed-length, branch-free `lax.scan` over `max_events`). Each
+   segment is propagated from the previous switch through per-trajectory tables (`_replay_tables`:
+   $e^{A k 32^l h}$ for base-32 digits $k$ of the segment's length in steps $h$, and a Taylor
+   remainder), and the switching time is corrected by one Newton step
+   $t_e \leftarrow \tilde t_e - \ell/\dot\ell$. At a converged root this step leaves the value
+   unchanged and gives exactly the implicit-function-theorem derivative
+   $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$, chained through the resets.
 
 Integrals of quadratic forms (the RMS of $x_1$, dissipated energies, external work) are exact:
-$\int_0^s z z^\top dt$ comes from one exponential of the block matrix
-$\begin{bmatrix}A & zz^\top\\0 & -A^\top\end{bmatrix}s$ (Van Loan 1978).
+over one step $h$, $\int_0^h e^{A^\top t} Q e^{A t} dt$ comes from one exponential of the block
+matrix $\begin{bmatrix}-A^\top & Q\\0 & A\end{bmatrix}h$ (Van Loan 1978); longer spans are
+sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre.
+
+Speed (this machine, 2 cores, scene 1: 20 periods, 134 switches): about 3 ms per trajectory,
+of which the search is half. Two things made the difference, both about XLA:CPU's fixed cost
+per operation rather than arithmetic: small products written as fused elementwise reductions
+(`jaxdamper._linalg`), and no `lax.cond` or loop inside a segment (under `vmap` a batched cond
+becomes a select that broadcasts its operands, the tables included, to the whole batch).
 """
 
 from __future__ import annotations
