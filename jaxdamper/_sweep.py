@@ -2,10 +2,36 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+try:  # jax >= 0.7
+    from jax import shard_map as _jax_shard_map
+
+    def _shard_map(f, *, mesh, in_specs, out_specs):
+        return _jax_shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
+except ImportError:  # older jax
+    from jax.experimental.shard_map import shard_map as _exp_shard_map
+
+    def _shard_map(f, *, mesh, in_specs, out_specs):
+        return _exp_shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_rep=False)
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled(fn, grad, devices):
+    """One jitted, sharded vmap per (fn, grad, devices): a fresh `jax.jit` at every call would
+    trace and compile again every time (a 1000-clearance sweep: 12 s a call instead of 5)."""
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    spec = PartitionSpec("batch")
+    inner = jax.value_and_grad(fn) if grad else fn
+    # shard_map, not a sharded jit of the vmap: each device runs its own vmap, its while
+    # loops (the exact route's event search) to its own end, with no collective per iteration
+    local = _shard_map(jax.vmap(inner), mesh=mesh, in_specs=(spec,), out_specs=spec)
+    return jax.jit(local, out_shardings=NamedSharding(mesh, spec))
 
 
 def sweep(fn, params: dict, *, grad: bool = False, devices=None):
@@ -30,7 +56,6 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None):
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], pad)])), sharding)
              for name, a in arrays.items()}
-    inner = jax.value_and_grad(fn) if grad else fn
-    out = jax.jit(jax.vmap(inner), out_shardings=sharding)(batch)
+    out = _compiled(fn, grad, tuple(devices))(batch)
     sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
     return jax.tree_util.tree_map(lambda x: x[:n], out)
