@@ -167,6 +167,7 @@ def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
     return s
 
 
+_CHUNK = 8  # replay events per chunk; chunks past the last event are skipped
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
 # the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
 _FORMS = ("x1sq", "tipsq", "energy", "d_struct", "d_contact", "w_ext")
@@ -613,9 +614,37 @@ class Exact(AbstractRoute):
             return new, (t_e, zm, zp, r_prev, rn, jnp.where(ok, ints, 0.0), consistent | ~ok)
 
         z0 = model.z0
-        (t_last, z_last, r_last), (te, zm, zp, rfrom, rto, Iseg, consistent) = jax.lax.scan(
-            step, (jnp.zeros(()), z0, r0), (T, Gd, Pc, valid, Zs, Pe, We, n_steps, reach)
-        )
+        # the scan runs over chunks of _CHUNK events, and a chunk with no event is skipped by a
+        # lax.cond (forward and backward): the cost follows n_events, not max_events. Its
+        # operands are the carry and the chunk's own inputs, so under vmap (where the cond
+        # becomes a select) nothing large is broadcast
+        xs = (T, Gd, Pc, valid, Zs, Pe, We, n_steps, reach)
+        C = _CHUNK
+        n_chunks = -(-E // C)
+        pad = n_chunks * C - E
+        xs_c = jax.tree_util.tree_map(
+            lambda x: jnp.concatenate([x, jnp.zeros((pad,) + x.shape[1:], x.dtype)]).reshape((n_chunks, C) + x.shape[1:]),
+            xs)
+
+        def chunk(carry, xc):
+            def run_chunk(carry):
+                return jax.lax.scan(step, carry, xc)
+
+            def skip(carry):
+                # what idle steps give: no time passes, the state and regime stay, nothing is
+                # integrated, and consistency holds (they are masked downstream anyway)
+                _, ys = jax.eval_shape(run_chunk, carry)
+                t_, z_, r_ = carry
+                zz = jnp.broadcast_to(z_, (C,) + z_.shape)
+                rr = jnp.broadcast_to(r_, (C,))
+                fill = (jnp.broadcast_to(t_, (C,)), zz, zz, rr, rr, jnp.zeros(ys[5].shape), jnp.ones((C,), bool))
+                return carry, tuple(f.astype(a.dtype) for f, a in zip(fill, ys))
+
+            return jax.lax.cond(xc[3][0], run_chunk, skip, carry)
+
+        (t_last, z_last, r_last), ys_c = jax.lax.scan(chunk, (jnp.zeros(()), z0, r0), xs_c)
+        te, zm, zp, rfrom, rto, Iseg, consistent = jax.tree_util.tree_map(
+            lambda y: y.reshape((n_chunks * C,) + y.shape[2:])[:E], ys_c)
         t1 = eqx.error_if(
             t1,
             ~jnp.all(consistent),
