@@ -168,6 +168,13 @@ def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
 
 
 _CHUNK = 8  # replay events per chunk; chunks past the last event are skipped
+
+
+def _buffer_size(max_events):
+    """Event buffers hold a whole number of replay chunks."""
+    return -(-max_events // _CHUNK) * _CHUNK
+
+
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
 # the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
 _FORMS = ("x1sq", "tipsq", "energy", "d_struct", "d_contact", "w_ext")
@@ -359,7 +366,7 @@ class Exact(AbstractRoute):
     # ------------------------------------------------------------------ search
     def _search(self, model: LinearModel, scene, t1):
         K = self.block
-        E = self.max_events
+        E = _buffer_size(self.max_events)
         dts = _grid_steps(model, scene, self.n_grid)
         ks = jnp.arange(K + 1, dtype=jnp.float64)
         P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
@@ -476,7 +483,7 @@ class Exact(AbstractRoute):
 
         def ev_cond(c):
             i, t, z, r, done, *_ = c
-            return (~done) & (i < E)
+            return (~done) & (i < self.max_events)
 
         def ev_body(c):
             i, t, z, r, done, T, Gd, Pc, Zs = c
@@ -535,7 +542,7 @@ class Exact(AbstractRoute):
             t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
             # d = 0 with the unclamped law: both contact regimes are the same linear system
             # (Eqs. 5-6), so the whole horizon is one matrix exponential and there is no switch
-            E = self.max_events
+            E = _buffer_size(self.max_events)
             r0, n_ev, overflow = jnp.asarray(RIGHT), jnp.asarray(0), jnp.asarray(False)
             T = jnp.full((E,), jnp.inf)
             Gd = Pc = jnp.zeros((E,), dtype=jnp.int64)
@@ -557,7 +564,7 @@ class Exact(AbstractRoute):
                 "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall "
                 "restitution rule cannot start from.",
             )
-        E = self.max_events
+        E = _buffer_size(self.max_events)  # a multiple of _CHUNK; entries past max_events stay empty
         valid = jnp.arange(E) < n_ev
 
         dts = _grid_steps(model, scene, self.n_grid)
@@ -620,11 +627,8 @@ class Exact(AbstractRoute):
         # becomes a select) nothing large is broadcast
         xs = (T, Gd, Pc, valid, Zs, Pe, We, n_steps, reach)
         C = _CHUNK
-        n_chunks = -(-E // C)
-        pad = n_chunks * C - E
-        xs_c = jax.tree_util.tree_map(
-            lambda x: jnp.concatenate([x, jnp.zeros((pad,) + x.shape[1:], x.dtype)]).reshape((n_chunks, C) + x.shape[1:]),
-            xs)
+        n_chunks = E // C
+        xs_c = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks, C) + x.shape[1:]), xs)
 
         def chunk(carry, xc):
             def run_chunk(carry):
@@ -644,7 +648,7 @@ class Exact(AbstractRoute):
 
         (t_last, z_last, r_last), ys_c = jax.lax.scan(chunk, (jnp.zeros(()), z0, r0), xs_c)
         te, zm, zp, rfrom, rto, Iseg, consistent = jax.tree_util.tree_map(
-            lambda y: y.reshape((n_chunks * C,) + y.shape[2:])[:E], ys_c)
+            lambda y: y.reshape((E,) + y.shape[2:]), ys_c)
         t1 = eqx.error_if(
             t1,
             ~jnp.all(consistent),
