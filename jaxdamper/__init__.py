@@ -13,9 +13,10 @@ def _tune_xla_cpu():
     """Keep XLA:CPU from handing small reductions to YNNPACK.
 
     jaxlib 0.10 routes reduce fusions to YNNPACK, whose fixed cost per call (tens of us)
-    swamps the 5x5 products of the exact route: the reference scene took 7.9 ms per
-    trajectory with it and 2.6 ms without (a sweep of 100 clearances: 31 and 244 per second;
-    experiments/results/bench_targets.json). So, unless XLA_FLAGS already names the option, the
+    swamps the 5x5 products of the exact route: the reference scene's RMS objective took 7.9 ms
+    per trajectory with it and 2.6 ms without (a vmap of 100 clearances: 31 and 244 per second),
+    timed once when this was added; to compare on your machine, run `jaxdamper bench --quick`
+    with and without JAXDAMPER_XLA_FLAGS=0. So, unless XLA_FLAGS already names the option, the
     backend has not started yet, or JAXDAMPER_XLA_FLAGS=0, importing jaxdamper appends
     `--xla_cpu_experimental_ynn_fusion_type=` (no YNNPACK fusions) to XLA_FLAGS. Only for the
     jaxlib minor version where it was measured: XLA aborts on a flag it does not know."""

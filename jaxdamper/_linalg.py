@@ -1,10 +1,11 @@
 r"""Small dense linear algebra written as fused elementwise work.
 
-XLA:CPU lowers every `dot` to a runtime GEMM call whose fixed cost (about 0.4 us measured
-here) dwarfs the arithmetic of a 4x4 product; the exact route does thousands of such products
-per trajectory. Written as broadcast-multiply-reduce, a product of small matrices fuses with its
-neighbours into one loop: the Gramian doublings of the old Van Loan replay went from 55 us to 9
-us per call (`experiments/scaling.py` and the work-precision benchmark measure the route as a whole).
+XLA:CPU lowers every `dot` to a runtime GEMM call whose fixed cost (about 0.4 us in a one-off
+micro-benchmark when this module was written) dwarfs the arithmetic of a 4x4 product; the exact
+route does thousands of such products per trajectory. Written as broadcast-multiply-reduce, a
+product of small matrices fuses with its neighbours into one loop (the same one-off timing: a
+Van Loan Gramian with 24 doublings, 55 us a call with `dot`, 9 us without). The route as a whole
+is measured by `experiments/bench_work_precision.py` and `experiments/scaling.py`.
 
 `expm` is scaling and squaring with a degree-18 Taylor polynomial (Paterson-Stockmeyer, 7
 products) instead of jax's Pade-13: a Pade step needs a linear solve (a LAPACK call) and jax

@@ -25,8 +25,9 @@ over one step $h$, $\int_0^h e^{A^\top t} Q e^{A t} dt$ comes from one exponenti
 matrix $\begin{bmatrix}-A^\top & Q\\0 & A\end{bmatrix}h$ (Van Loan 1978); longer spans are
 sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre.
 
-Speed (this machine, 2 cores, scene 1: 20 periods, 134 switches): about 3 ms per trajectory,
-of which the search is half. Two things made the difference, both about XLA:CPU's fixed cost
+Speed (this machine, 2 cores, scene 1: 20 periods, 134 switches): 4.9 to 7.6 ms per trajectory
+in the committed work-precision runs (`experiments/bench_work_precision.py`); in a profile the
+search took about half. Two things made the difference, both about XLA:CPU's fixed cost
 per operation rather than arithmetic: small products written as fused elementwise reductions
 (`jaxdamper._linalg`), and no `lax.cond` or loop inside a segment (under `vmap` a batched cond
 becomes a select that broadcasts its operands, the tables included, to the whole batch).
