@@ -90,12 +90,23 @@ class AbstractForcing(eqx.Module):
     def __call__(self, t):
         """The force in N at time `t`."""
 
+    def bound(self, t0, t1):
+        """A bound on |F| over [t0, t1] (the hybrid route's free-flight step check). This
+        default, for forces known only as functions, is twice the largest of |F| at the ends and
+        the midpoint: a heuristic for a force that varies little within a solver step; override
+        it with a true bound where one is known."""
+        f = jnp.abs(jnp.stack([self(t0), self(0.5 * (t0 + t1)), self(t1)]))
+        return 2.0 * jnp.max(f)
+
 
 class NoForcing(AbstractForcing):
     """Free vibration (the paper's case)."""
 
     def __call__(self, t):
         return jnp.zeros_like(jnp.asarray(t, dtype=jnp.float64))
+
+    def bound(self, t0, t1):
+        return jnp.zeros(())
 
 
 class Harmonic(AbstractForcing):
@@ -126,6 +137,9 @@ class Harmonic(AbstractForcing):
 
     def __call__(self, t):
         return self.F * jnp.cos(self.Omega * t + self.phase)
+
+    def bound(self, t0, t1):
+        return jnp.abs(self.F)
 
 
 class TimeFunction(AbstractForcing):

@@ -388,8 +388,12 @@ def measure_targets(records, quick, log, tiny=False):
             t["sweep_sharded"] = dict(sweep_throughput_child(n, cores), target=10_000)
     # gradient cost ratio, exact and hybrid
     p = jd.get_params(sc, ["zeta1", "x20", "d"])
+    import diffrax
+
+    # forward mode needs diffrax's ForwardMode adjoint on the hybrid route (its default
+    # checkpointed adjoint is reverse-only)
     cases = (("exact", jd.Exact(max_events=256), "reverse"), ("exact", jd.Exact(max_events=256), "forward"),
-             ("hybrid", jd.Hybrid(), "reverse"))
+             ("hybrid", jd.Hybrid(), "reverse"), ("hybrid", jd.Hybrid(adjoint=diffrax.ForwardMode()), "forward"))
     for label, route, mode in cases[1:2] if tiny else cases:
         fr = jd.objective_fn(sc, "rms", route)
         fwd = jax.jit(fr)

@@ -73,16 +73,17 @@ def test_flipping_the_initial_state_mirrors_the_trajectory(scene):
 @given(scenes(periods=2.0))
 def test_exact_and_hybrid_routes_agree(scene):
     """Hybrid at rtol 1e-10 against the exact route over 2 periods: RMS to 1e-6 relative
-    (the hybrid's own tolerance, amplified by a few impacts). The hybrid's steps are bounded
-    by 1/32 of the contact period: without that bound one of these scenes loses a shallow
-    re-contact (12 impacts found by the exact route and by scipy DOP853 with events at rtol
-    1e-12, whose RMS agrees with the exact route to 2e-13; 7 by the unbounded hybrid; see
-    `Hybrid.dtmax`)."""
+    (the hybrid's own tolerance, amplified by a few impacts). One of these scenes has a
+    shallow re-contact (12 impacts found by the exact route and by scipy DOP853 with events at
+    rtol 1e-12, whose RMS agrees with the exact route to 2e-13) that a hybrid with unchecked
+    free-flight steps lost (7 impacts). Both hybrids run here: the default, whose free-flight
+    steps are checked against a contact inside them (`hybrid._GuardedController`), and one
+    with no step bound at all (`dtmax=None`), which the check alone must keep right."""
     a = jd.simulate(scene, jd.Exact(), n_save=2)
-    dtmax = 2 * math.pi / float(scene.damper.contact.omega1) / 32
-    b = jd.simulate(scene, jd.Hybrid(rtol=1e-10, atol=1e-12, dtmax=dtmax), n_save=2)
-    assert int(a.impacts.count) == int(b.impacts.count)
-    assert abs(float(a.rms_x1) - float(b.rms_x1)) < 1e-6 * float(a.rms_x1)
+    for dtmax in ("auto", None):
+        b = jd.simulate(scene, jd.Hybrid(rtol=1e-10, atol=1e-12, dtmax=dtmax), n_save=2)
+        assert int(a.impacts.count) == int(b.impacts.count), dtmax
+        assert abs(float(a.rms_x1) - float(b.rms_x1)) < 1e-6 * float(a.rms_x1), dtmax
 
 
 @SETTINGS

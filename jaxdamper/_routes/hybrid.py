@@ -60,6 +60,33 @@ class _System(eqx.Module):
         left = jnp.stack([phl, jnp.ones(())])
         return jnp.stack([free, right, left])[r]
 
+    def free_reach(self, t0, t1, y0, y1):
+        """Per wall (right, left): how far forwards from t0 (u0) and backwards from t1 (u1)
+        the free-flight guard d/2 - s (x2 - x1) provably stays positive, and whether it is
+        positive at both ends (see `_GuardedController`)."""
+        sc = self.scene
+        st = sc.structure
+        M, k, c = st.M, st.k, st.c
+        h = t1 - t0
+        E = jnp.maximum(0.5 * (M * y0[1] ** 2 + k * y0[0] ** 2), 0.5 * (M * y1[1] ** 2 + k * y1[0] ** 2))
+        F = sc.forcing.bound(t0, t1)
+        E = E + 2.0 * h * F * jnp.sqrt(2.0 * E / M)  # work of the forcing within the step
+        G = (F + jnp.sqrt(c**2 / M + k) * jnp.sqrt(2.0 * E)) / M + 1e-300
+        s = jnp.array([1.0, -1.0])
+        half = 0.5 * sc.damper.d
+
+        def reach(ell, slope):
+            # first positive root of ell + slope u - G u^2 / 2 (ell >= 0), without cancellation
+            ell = jnp.maximum(ell, 0.0)
+            root = jnp.sqrt(slope**2 + 2.0 * G * ell)
+            return jnp.where(slope > 0, (slope + root) / G, 2.0 * ell / jnp.maximum(root - slope, 1e-300))
+
+        l0 = half - s * (y0[2] - y0[0])
+        l1 = half - s * (y1[2] - y1[0])
+        u0 = reach(l0, -s * (y0[3] - y0[1]))
+        u1 = reach(l1, s * (y1[3] - y1[1]))
+        return l0, l1, u0, u1
+
     def contact_force(self, y, r):
         """Compressive contact force (>= 0 when clamped) and the wall sign in regime r."""
         law = self.scene.damper.contact
@@ -69,15 +96,26 @@ class _System(eqx.Module):
         if isinstance(law, Restitution):
             return jnp.zeros(()), s, delta, ddelta
         inner = law.law if isinstance(law, Clamped) else law
-        F = inner.force(jnp.maximum(delta, 0.0), ddelta, self.scene.m)
+        F = inner.force(self._depth(delta), ddelta, self.scene.m)
         return jnp.where(r == FREE, 0.0, F), s, delta, ddelta
+
+    def _depth(self, delta):
+        """The penetration a contact regime's force sees. Kelvin-Voigt is linear, so the regime
+        keeps its own smooth (linear) force past delta = 0, where the event ends it; clamping
+        at 0 put a kink inside the step that crosses the contact's end, and the error control
+        rejected steps down to ~1e-6 s at every contact's end (about 15 rejections a contact
+        at rtol 1e-9) before the crossing step was accepted. Hunt-Crossley's delta^n needs
+        the clamp."""
+        inner = self.scene.damper.contact
+        inner = inner.law if isinstance(inner, Clamped) else inner
+        return delta if isinstance(inner, KelvinVoigt) else jnp.maximum(delta, 0.0)
 
     def potential(self, y, r):
         law = self.scene.damper.contact
         _, s, delta, _ = self.contact_force(y, r)
         if isinstance(law, Restitution):
             return jnp.zeros(())
-        return jnp.where(r == FREE, 0.0, law.potential(jnp.maximum(delta, 0.0), self.scene.m))
+        return jnp.where(r == FREE, 0.0, law.potential(self._depth(delta), self.scene.m))
 
     def __call__(self, t, y, r):
         sc = self.scene
@@ -91,13 +129,93 @@ class _System(eqx.Module):
         if isinstance(law, Restitution):
             elastic = jnp.zeros(())
         else:
-            dV = jax.grad(lambda dl: law.potential(dl, m))(jnp.maximum(delta, 0.0))
+            dV = jax.grad(lambda dl: law.potential(dl, m))(self._depth(delta))
             elastic = jnp.where(r == FREE, 0.0, dV)
         diss_contact = (F - elastic) * ddelta
         e_s = 0.5 * M * (y[1] ** 2 + st.omega**2 * y[0] ** 2)
         return jnp.stack(
             [y[1], a1, y[3], a2, st.c * y[1] ** 2, diss_contact, f_ext * y[1], y[0] ** 2, e_s]
         )
+
+
+class _GuardedController(diffrax.AbstractAdaptiveStepSizeController):
+    r"""A PID controller that also rejects free-flight steps which could step over a contact.
+
+    diffrax sees an event only as a sign change of the guard between step ends, so a contact
+    that begins and ends inside one step is lost. In free flight the impact mass coasts
+    ($\ddot x_2 = 0$) and the free-flight guard of wall s, $\ell_s = d/2 - s(x_2 - x_1)$,
+    has $|\ddot\ell_s| = |\ddot x_1| \le G$ with
+
+    $$G = \big(F_{\max} + \sqrt{c^2/M + k}\,\sqrt{2E_{\max}}\big)/M,$$
+
+    $E = \tfrac12(M v_1^2 + k x_1^2)$ (Cauchy-Schwarz on $c|v_1| + k|x_1|$), $F_{\max}$ the
+    forcing's bound over the step and $E_{\max}$ the larger end energy plus the work the
+    forcing can do within the step (first order in the step). Taylor's theorem from each end
+    then keeps $\ell_s > 0$ within $u_0$ of the start and within $u_1$ of the end, the first
+    positive roots of $\ell + \ell' u - G u^2/2$ (forwards from $t_0$, backwards from $t_1$):
+    a step with both ends outside the wall and $u_0 + u_1 \ge h$ cannot contain a contact. A
+    step that fails this is rejected and retried with $\max(u_0, h/2)$. A step whose end has
+    crossed is left to the event, unless it went past the root by more than the start's height
+    ($\ell_1 < -\ell_0$): then it is retried with 1.5 times the linear estimate of the
+    crossing time, because diffrax's root finder runs Newton from the step's end on the dense
+    output, and from far past the root of a curved guard it can walk to the wrong root or not
+    converge (Dopri8 at rtol 1e-6 on the reference scene: a 0.17 s step over a shallow
+    re-contact, Newton out of its iterations). This replaces a fixed step bound in free flight (the old
+    `dtmax="auto"`, a tenth of the contact period everywhere: 10^4 steps over the reference
+    scene's 20 s) by one that binds only near a wall. Step decisions carry no gradient, as in
+    diffrax's PID controller.
+    """
+
+    pid: diffrax.PIDController
+    system: object
+    dt_contact: object = None  # step bound inside contact regimes (None: none)
+    dt_free: object = None  # step bound in free flight (None: none)
+    ell_floor: object = 0.0  # guard values below this count as at the wall
+
+    @property
+    def rtol(self):
+        return self.pid.rtol
+
+    @property
+    def atol(self):
+        return self.pid.atol
+
+    @property
+    def norm(self):
+        return self.pid.norm
+
+    def wrap(self, direction):
+        return eqx.tree_at(lambda c: c.pid, self, self.pid.wrap(direction))
+
+    def _bound(self, r):
+        return jnp.where(r == FREE, jnp.inf if self.dt_free is None else self.dt_free,
+                         jnp.inf if self.dt_contact is None else self.dt_contact)
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        t_next, state = self.pid.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        return t0 + jnp.minimum(t_next - t0, self._bound(args[0])), state
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        keep, next_t0, next_t1, jump, state, result = self.pid.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state)
+        r = args[0]
+        h = t1 - t0
+        l0, l1, u0, u1 = jax.lax.stop_gradient(self.system.free_reach(t0, t1, y0, y1_candidate))
+        # a contact could hide inside the step (a start at the wall, as after a contact, is
+        # checked; an end within round-off of it is left alone, or a mass coasting along the
+        # wall would be rejected without end)
+        dip = (l0 > -self.ell_floor) & (l1 > self.ell_floor) & (u0 + u1 < h)
+        # crossed, and past the root by more than the start height (a start within round-off
+        # of the wall is not retried: the root is at the start, and retries would never end)
+        deep = (l0 > self.ell_floor) & (l1 < -l0)
+        retry = jnp.where(dip, jnp.maximum(u0, 0.5 * h), jnp.where(deep, 1.5 * h * l0 / (l0 - l1), jnp.inf))
+        unsafe = jnp.any(dip | deep) & (r == FREE) & keep
+        keep_step = keep & ~unsafe
+        dt = jnp.where(unsafe, jnp.min(retry), next_t1 - next_t0)
+        dt = jax.lax.stop_gradient(jnp.minimum(dt, self._bound(r)))
+        next_t0 = jnp.where(keep_step, t1, t0)
+        state = jax.tree.map(lambda new, old: jnp.where(unsafe, old, new), state, controller_state)
+        return keep_step, next_t0, next_t0 + dt, jump, state, result
 
 
 def _energy_terms(system, y, r):
@@ -120,16 +238,17 @@ class Hybrid(AbstractRoute):
       cheaper for a few parameters).
     - `root_rtol`, `root_atol`: tolerances of the event root finder (Newton on the dense output).
     - `dtmax`: largest step; `"auto"` (the default) is a tenth of the contact period
-      2 pi/(omega1 sqrt(1 + mu)) for the Kelvin-Voigt family and none for the other laws; `None`
-      is no bound. Events are seen only as sign changes between step ends, so a re-contact that
-      starts and ends inside one free-flight step is missed. Without a bound this happened
-      silently: a shallow re-contact after a slow exit (`tests/test_properties.py`), and with
-      heavy contact damping (zeta1 >= 0.5, where the clamped contact releases while still
-      penetrated and touches again within a fraction of the contact period) whole contacts
-      were lost at rtol 1e-6 with 1e-2 errors in the RMS (`experiments/stability_map.py`). The
-      second failure is fixed by watching guards that start a segment at zero (`run`), not by
-      the bound; the bound covers the first (a dip inside a long free-flight step). The exact
-      route's graze check has neither gap.
+      2 pi/(omega1 sqrt(1 + mu)) inside contacts for the Kelvin-Voigt family, and no bound in
+      free flight or for the other laws; a number bounds every step; `None` is no bound.
+      Events are seen only as sign changes between step ends, so a contact that starts and
+      ends inside one free-flight step would be missed: every free-flight step is therefore
+      checked against a curvature bound on the guard and rejected if a contact could hide in
+      it (`_GuardedController`), whatever `dtmax` is. Before that check, `dtmax="auto"`
+      bounded free flight too, at 10^4 steps over the reference scene's 20 s. With heavy
+      contact damping (zeta1 >= 0.5) a clamped contact releases while still penetrated and
+      touches again within a fraction of the contact period; that is caught by watching
+      guards that start a segment at zero (`run`). The exact route's graze check has neither
+      gap.
     """
 
     solver: diffrax.AbstractSolver = diffrax.Tsit5()
@@ -192,7 +311,14 @@ class Hybrid(AbstractRoute):
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
 
         term = diffrax.ODETerm(lambda t, y, a: system(t, y, a[0]))
-        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=self.step_bound(scene))
+        scale0 = 0.5 * scene.damper.d + jnp.abs(scene.initial.v1 - scene.initial.v2) / scene.structure.omega + 1e-300
+        tau = 1e-6 * 2 * jnp.pi / scene.structure.omega
+        if isinstance(self.dtmax, str):
+            dt_free, dt_contact = None, self.step_bound(scene)
+        else:
+            dt_free = dt_contact = self.dtmax
+        controller = _GuardedController(diffrax.PIDController(rtol=self.rtol, atol=self.atol), system,
+                                        dt_contact=dt_contact, dt_free=dt_free, ell_floor=1e-10 * scale0)
         root = optx.Newton(rtol=self.root_rtol, atol=self.root_atol)
 
         # A guard that starts a segment at zero and rising (a clamped contact released by its
@@ -203,8 +329,6 @@ class Hybrid(AbstractRoute):
         # and the re-contact is lost (experiments/stability_map.py: whole sticking phases missed
         # at zeta1 >= 0.5). Beyond tau (1e-6 of the structure's period) the watched function is
         # l - l(t0), with the scale the root finder's |f| < atol test expects.
-        scale0 = 0.5 * scene.damper.d + jnp.abs(scene.initial.v1 - scene.initial.v2) / scene.structure.omega + 1e-300
-        tau = 1e-6 * 2 * jnp.pi / scene.structure.omega
 
         def cond(g):
             def fn(t, y, args, **kw):
