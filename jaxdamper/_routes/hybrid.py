@@ -138,6 +138,73 @@ class _System(eqx.Module):
         )
 
 
+class _BracketState(eqx.Module):
+    lower: jax.Array
+    upper: jax.Array
+    neg_lower: jax.Array  # sign of the watched value at `lower`
+    leaf: jax.Array  # which event's value is root-found (the first that changes sign)
+    step: jax.Array  # size of the last update
+    f: jax.Array
+
+
+class _BracketedNewton(optx.AbstractRootFinder):
+    """Newton on the event's value over diffrax's dense output, kept inside the bracket
+    [lower, upper] (the step over which the sign changed) and falling back to bisection where
+    a Newton step would leave it (Numerical Recipes' rtsafe). optimistix's plain Newton, which
+    diffrax's events use by default, starts at the step's end and can walk off a curved guard:
+    on the reference scene at rtol 1e-3 (0.1 s free-flight steps over a shallow re-contact)
+    it ran out of iterations, and the segment failed. Its derivative is the implicit-function
+    one of `optx.root_find`, whatever the iterations were. The values of events that did not
+    trigger are zero (diffrax's convention), so the first value that changes sign over the
+    bracket is the one solved."""
+
+    rtol: float
+    atol: float
+    norm = staticmethod(optx.max_norm)
+
+    def _value(self, fn, y, args, leaf):
+        out, aux = fn(y, args)
+        vals = jnp.stack([jnp.asarray(v, jnp.float64) for v in jax.tree.leaves(out)])
+        return vals[leaf], vals, aux
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        lo = jnp.asarray(options["lower"], jnp.float64)
+        hi = jnp.asarray(options["upper"], jnp.float64)
+        _, v_lo, _ = self._value(fn, lo, args, 0)
+        _, v_hi, _ = self._value(fn, hi, args, 0)
+        change = (v_lo < 0) != (v_hi < 0)
+        leaf = jnp.argmax(change)
+        return _BracketState(lo, hi, v_lo[leaf] < 0, leaf, jnp.asarray(jnp.inf), jnp.asarray(jnp.inf))
+
+    def step(self, fn, y, args, options, state, tags):
+        def value(t):
+            v, _, aux = self._value(fn, t, args, state.leaf)
+            return v, aux
+
+        f, df, aux = jax.jvp(value, (y,), (jnp.ones_like(y),), has_aux=True)
+        same = (f < 0) == state.neg_lower
+        lo = jnp.where(same, y, state.lower)
+        hi = jnp.where(same, state.upper, y)
+        y_newton = y - f / jnp.where(df != 0, df, 1.0)
+        inside = (df != 0) & (y_newton > lo) & (y_newton < hi)
+        y_new = jnp.where(inside, y_newton, 0.5 * (lo + hi))
+        y_new = jnp.where(f == 0, y, y_new)
+        return y_new, _BracketState(lo, hi, state.neg_lower, state.leaf, jnp.abs(y_new - y), f), aux
+
+    def terminate(self, fn, y, args, options, state, tags):
+        scale = self.atol + self.rtol * jnp.abs(y)
+        # optimistix's Newton's test (a small update and |f| < atol), or a bracket collapsed to
+        # round-off (where |f| cannot get below atol). A bracket of the tolerance's width is
+        # not enough: its midpoint cost accuracy (RMS error 5e-11 instead of 3e-12 on the
+        # reference scene at rtol 1e-12)
+        tiny = 8 * jnp.finfo(jnp.float64).eps * jnp.maximum(jnp.abs(y), 1e-300)
+        done = ((state.step < scale) & (jnp.abs(state.f) < self.atol)) | (state.upper - state.lower <= tiny) | (state.f == 0)
+        return done, optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
+
+
 class _GuardedController(diffrax.AbstractAdaptiveStepSizeController):
     r"""A PID controller that also rejects free-flight steps which could step over a contact.
 
@@ -155,15 +222,16 @@ class _GuardedController(diffrax.AbstractAdaptiveStepSizeController):
     positive roots of $\ell + \ell' u - G u^2/2$ (forwards from $t_0$, backwards from $t_1$):
     a step with both ends outside the wall and $u_0 + u_1 \ge h$ cannot contain a contact. A
     step that fails this is rejected and retried with $\max(u_0, h/2)$. A step whose end has
-    crossed is left to the event, unless it went past the root by more than the start's height
-    ($\ell_1 < -\ell_0$): then it is retried with 1.5 times the linear estimate of the
-    crossing time, because diffrax's root finder runs Newton from the step's end on the dense
-    output, and from far past the root of a curved guard it can walk to the wrong root or not
-    converge (Dopri8 at rtol 1e-6 on the reference scene: a 0.17 s step over a shallow
-    re-contact, Newton out of its iterations). This replaces a fixed step bound in free flight (the old
-    `dtmax="auto"`, a tenth of the contact period everywhere: 10^4 steps over the reference
-    scene's 20 s) by one that binds only near a wall. Step decisions carry no gradient, as in
-    diffrax's PID controller.
+    crossed is left to the event, whose root finder keeps to the step (`_BracketedNewton`),
+    unless it went past the root by more than the start's height ($\ell_1 < -\ell_0$): then
+    it is retried with 1.5 times the linear estimate of the crossing time. The event time is
+    found on the dense output, one order less accurate than the step's end, so a long
+    crossing step costs accuracy: on the reference scene at rtol 1e-12 the RMS error was
+    2.7e-12 with this retry and 6e-11 to 3e-10 without (Tsit5, Dopri5).
+    This replaces a fixed step bound in free flight (the old `dtmax="auto"`, a tenth of the
+    contact period everywhere: 10^4 steps over the reference scene's 20 s) by one that binds
+    only near a wall. Guard values within `ell_floor` of zero count as at the wall. Step
+    decisions carry no gradient, as in diffrax's PID controller.
     """
 
     pid: diffrax.PIDController
@@ -205,7 +273,7 @@ class _GuardedController(diffrax.AbstractAdaptiveStepSizeController):
         # checked; an end within round-off of it is left alone, or a mass coasting along the
         # wall would be rejected without end)
         dip = (l0 > -self.ell_floor) & (l1 > self.ell_floor) & (u0 + u1 < h)
-        # crossed, and past the root by more than the start height (a start within round-off
+        # crossed, and past the root by more than the start's height (a start within round-off
         # of the wall is not retried: the root is at the start, and retries would never end)
         deep = (l0 > self.ell_floor) & (l1 < -l0)
         retry = jnp.where(dip, jnp.maximum(u0, 0.5 * h), jnp.where(deep, 1.5 * h * l0 / (l0 - l1), jnp.inf))
@@ -319,7 +387,7 @@ class Hybrid(AbstractRoute):
             dt_free = dt_contact = self.dtmax
         controller = _GuardedController(diffrax.PIDController(rtol=self.rtol, atol=self.atol), system,
                                         dt_contact=dt_contact, dt_free=dt_free, ell_floor=1e-10 * scale0)
-        root = optx.Newton(rtol=self.root_rtol, atol=self.root_atol)
+        root = _BracketedNewton(rtol=self.root_rtol, atol=self.root_atol)
 
         # A guard that starts a segment at zero and rising (a clamped contact released by its
         # force while still penetrated) is watched as (l(t) - l(t0)) max(1, tau/(t - t0))
