@@ -95,3 +95,42 @@ def test_table1_contact_unclamped_agrees_with_a_tight_solve():
                                    max_steps=200_000, max_segments=1024), n_save=2)
     assert int(ex.impacts.count) == int(hy.impacts.count) == 13
     assert rel(hy, ex) < 1e-8
+
+
+def test_bracketed_newton_keeps_to_its_bracket_where_newton_walks_off():
+    """The hybrid route's event root finder on atan(t - 1) over [-10, 10] from the bracket's
+    end (where diffrax starts it): plain Newton diverges from |t - 1| > 1.39, the bracketed one
+    falls back to bisection and converges to the root to round-off. The second value is the
+    zero diffrax returns for an event that did not trigger."""
+    import jax.numpy as jnp
+    import optimistix as optx
+
+    from jaxdamper._routes.hybrid import _BracketedNewton
+
+    def fn(t, _):
+        return (jnp.arctan(t - 1.0), jnp.zeros(())), None
+
+    opts = dict(lower=-10.0, upper=10.0)
+    plain = optx.root_find(fn, optx.Newton(rtol=1e-12, atol=1e-14), jnp.asarray(10.0), options=opts,
+                           has_aux=True, throw=False)
+    ours = optx.root_find(fn, _BracketedNewton(rtol=1e-12, atol=1e-14), jnp.asarray(10.0), options=opts,
+                          has_aux=True, throw=False)
+    assert not (plain.result == optx.RESULTS.successful and abs(float(plain.value) - 1.0) < 1e-6)
+    assert ours.result == optx.RESULTS.successful
+    assert abs(float(ours.value) - 1.0) < 1e-13
+
+
+def test_hybrid_at_a_loose_tolerance_finds_every_contact():
+    """Scene 1 over its first 3.5 s at rtol 1e-3, where free-flight steps are 0.1 s long: two
+    of its contacts are reached by steps that cross the guard far from where it turns, and the
+    event's Newton from the step end ran out of iterations there (the route raised). It now
+    runs, with the exact route's impact count, and the RMS within 1e-2 relative (the error of
+    rtol 1e-3 through a dozen impacts; measured 4e-4)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    sc = eqx.tree_at(lambda s: s.t1, jd.io.reference_scene(), jnp.asarray(3.5))
+    ex = jd.simulate(sc, jd.Exact(), n_save=2)
+    hy = jd.simulate(sc, jd.Hybrid(rtol=1e-3, atol=1e-5), n_save=2)
+    assert int(hy.impacts.count) == int(ex.impacts.count)
+    assert rel(hy, ex) < 1e-2
