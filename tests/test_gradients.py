@@ -48,8 +48,10 @@ def test_exact_gradient_matches_finite_differences(ref1, exact_grad):
 
 def test_hybrid_reverse_forward_and_exact_agree(ref1, exact_grad):
     """Hybrid gradients, reverse mode (recursive checkpointing) and forward mode, against the
-    exact route's. At rtol 1e-11 the hybrid gradient is within 1e-5 of the exact one (it
-    converges slowly, ~rtol^0.35, limited by the event location); reverse and forward mode
+    exact route's. At rtol 1e-11 the hybrid gradient is within 1e-6 of the exact one (measured
+    8e-8; it converges like ~rtol^0.8: 4e-4 at rtol 1e-6, 3e-9 at 1e-12. It converged like
+    rtol^0.35 and needed a 1e-5 bound here while a contact regime clamped its force at
+    delta = 0, a kink inside every step that crossed a contact's end); reverse and forward mode
     differentiate the same discretisation and agree to 1e-8."""
     names = ["zeta1", "x20", "d"]
     p0 = jd.get_params(ref1, names)
@@ -57,7 +59,7 @@ def test_hybrid_reverse_forward_and_exact_agree(ref1, exact_grad):
     fwd = jax.jacfwd(jd.objective_fn(ref1, "rms", jd.Hybrid(rtol=1e-11, atol=1e-13, adjoint=diffrax.ForwardMode())))(p0)
     for n in names:
         ref = exact_grad[1][n]
-        assert abs(float(rev[n]) - ref) <= 1e-5 * abs(ref), (n, float(rev[n]), ref)
+        assert abs(float(rev[n]) - ref) <= 1e-6 * abs(ref), (n, float(rev[n]), ref)
         assert abs(float(fwd[n]) - float(rev[n])) <= 1e-8 * abs(ref), (n, float(fwd[n]), float(rev[n]))
 
 
