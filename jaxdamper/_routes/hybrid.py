@@ -195,8 +195,8 @@ class _BracketedNewton(optx.AbstractRootFinder):
         scale = self.atol + self.rtol * jnp.abs(y)
         # optimistix's Newton's test (a small update and |f| < atol), or a bracket collapsed to
         # round-off (where |f| cannot get below atol). A bracket of the tolerance's width is
-        # not enough: its midpoint cost accuracy (RMS error 5e-11 instead of 3e-12 on the
-        # reference scene at rtol 1e-12)
+        # not enough: at one event of the reference scene it stopped with |f| = 2.4e-14, above
+        # atol, 1.3e-13 s from optimistix's Newton root
         tiny = 8 * jnp.finfo(jnp.float64).eps * jnp.maximum(jnp.abs(y), 1e-300)
         done = ((state.step < scale) & (jnp.abs(state.f) < self.atol)) | (state.upper - state.lower <= tiny) | (state.f == 0)
         return done, optx.RESULTS.successful
@@ -224,10 +224,12 @@ class _GuardedController(diffrax.AbstractAdaptiveStepSizeController):
     step that fails this is rejected and retried with $\max(u_0, h/2)$. A step whose end has
     crossed is left to the event, whose root finder keeps to the step (`_BracketedNewton`),
     unless it went past the root by more than the start's height ($\ell_1 < -\ell_0$): then
-    it is retried with 1.5 times the linear estimate of the crossing time. The event time is
-    found on the dense output, one order less accurate than the step's end, so a long
-    crossing step costs accuracy: on the reference scene at rtol 1e-12 the RMS error was
-    2.7e-12 with this retry and 6e-11 to 3e-10 without (Tsit5, Dopri5).
+    it is retried with 1.5 times the linear estimate of the crossing time: the event time is
+    found on the dense output, one order less accurate than the step's end, and Newton starts
+    at the step's end, so a crossing step that ends near its root is both the more accurate
+    and the cheaper to solve. (Its effect on scene 1's RMS error is below that scene's
+    conditioning floor, ~1e-11: event times perturbed by 1e-14 s at the first impact move by
+    1e-8 s by the last.)
     This replaces a fixed step bound in free flight (the old `dtmax="auto"`, a tenth of the
     contact period everywhere: 10^4 steps over the reference scene's 20 s) by one that binds
     only near a wall. Guard values within `ell_floor` of zero count as at the wall. Step
