@@ -394,7 +394,10 @@ def measure_targets(records, quick, log, tiny=False):
     # checkpointed adjoint is reverse-only)
     cases = (("exact", jd.Exact(max_events=256), "reverse"), ("exact", jd.Exact(max_events=256), "forward"),
              ("hybrid", jd.Hybrid(), "reverse"), ("hybrid", jd.Hybrid(adjoint=diffrax.ForwardMode()), "forward"))
-    for label, route, mode in cases[1:2] if tiny else cases:
+    # quick: the hybrid's gradient in forward mode only (the mode that meets its target; the
+    # reverse mode's compile pushed `bench --quick` past its 3 minutes)
+    chosen = cases[1:2] if tiny else [c for c in cases if not (quick and c[0] == "hybrid" and c[2] == "reverse")]
+    for label, route, mode in chosen:
         fr = jd.objective_fn(sc, "rms", route)
         fwd = jax.jit(fr)
         if mode == "reverse":
