@@ -100,8 +100,9 @@ def test_table1_contact_unclamped_agrees_with_a_tight_solve():
 def test_bracketed_newton_keeps_to_its_bracket_where_newton_walks_off():
     """The hybrid route's event root finder on atan(t - 1) over [-10, 10] from the bracket's
     end (where diffrax starts it): plain Newton diverges from |t - 1| > 1.39, the bracketed one
-    falls back to bisection and converges to the root to round-off. The second value is the
-    zero diffrax returns for an event that did not trigger."""
+    falls back to bisection and converges to the root. It stops at |f| < atol = 1e-14 and
+    atan' = 1 there, so the root is within about 1e-14; the bound leaves 10x. The second value
+    is the zero diffrax returns for an event that did not trigger."""
     import jax.numpy as jnp
     import optimistix as optx
 

@@ -27,6 +27,11 @@ from .exact import impacts_from_events
 _SIGN = jnp.array([0.0, 1.0, -1.0])
 
 
+def _unclamped(law):
+    """The force law inside a `Clamped` wrapper (the law itself otherwise)."""
+    return law.law if isinstance(law, Clamped) else law
+
+
 def _release(law, delta, ddelta, m):
     """A function whose sign is that of the (unclamped) force; the contact of a clamped law
     is active while min(delta, release) > 0."""
@@ -61,9 +66,9 @@ class _System(eqx.Module):
         return jnp.stack([free, right, left])[r]
 
     def free_reach(self, t0, t1, y0, y1):
-        """Per wall (right, left): how far forwards from t0 (u0) and backwards from t1 (u1)
-        the free-flight guard d/2 - s (x2 - x1) provably stays positive, and whether it is
-        positive at both ends (see `_GuardedController`)."""
+        """Per wall (right, left): the free-flight guard l = d/2 - s (x2 - x1) at both ends
+        (l0, l1), and how far forwards from t0 (u0) and backwards from t1 (u1) it provably
+        stays positive (see `_GuardedController`)."""
         sc = self.scene
         st = sc.structure
         M, k, c = st.M, st.k, st.c
@@ -95,8 +100,7 @@ class _System(eqx.Module):
         ddelta = s * (y[3] - y[1])
         if isinstance(law, Restitution):
             return jnp.zeros(()), s, delta, ddelta
-        inner = law.law if isinstance(law, Clamped) else law
-        F = inner.force(self._depth(delta), ddelta, self.scene.m)
+        F = _unclamped(law).force(self._depth(delta), ddelta, self.scene.m)
         return jnp.where(r == FREE, 0.0, F), s, delta, ddelta
 
     def _depth(self, delta):
@@ -106,9 +110,7 @@ class _System(eqx.Module):
         rejected steps down to ~1e-6 s at every contact's end (about 15 rejections a contact
         at rtol 1e-9) before the crossing step was accepted. Hunt-Crossley's delta^n needs
         the clamp."""
-        inner = self.scene.damper.contact
-        inner = inner.law if isinstance(inner, Clamped) else inner
-        return delta if isinstance(inner, KelvinVoigt) else jnp.maximum(delta, 0.0)
+        return delta if isinstance(_unclamped(self.scene.damper.contact), KelvinVoigt) else jnp.maximum(delta, 0.0)
 
     def potential(self, y, r):
         law = self.scene.damper.contact
@@ -348,8 +350,7 @@ class Hybrid(AbstractRoute):
         """The dtmax this route uses on `scene` (resolves "auto")."""
         if not isinstance(self.dtmax, str):
             return self.dtmax
-        law = scene.damper.contact
-        inner = law.law if isinstance(law, Clamped) else law
+        inner = _unclamped(scene.damper.contact)
         if not isinstance(inner, KelvinVoigt):
             return None
         return 0.1 * 2 * jnp.pi / (inner.omega1 * jnp.sqrt(1.0 + scene.damper.mu))
