@@ -10,21 +10,33 @@ import jax as _jax
 
 
 def _tune_xla_cpu():
-    """Keep XLA:CPU from handing small reductions to YNNPACK.
+    """Two XLA:CPU settings for small loops of small operations (what jaxdamper runs).
 
-    jaxlib 0.10 routes reduce fusions to YNNPACK, whose fixed cost per call (tens of us)
-    swamps the 5x5 products of the exact route: the reference scene's RMS objective took 7.9 ms
-    per trajectory with it and 2.6 ms without (a vmap of 100 clearances: 31 and 244 per second),
-    timed once when this was added; to compare on your machine, run `jaxdamper bench --quick`
-    with and without JAXDAMPER_XLA_FLAGS=0. So, unless XLA_FLAGS already names the option, the
-    backend has not started yet, or JAXDAMPER_XLA_FLAGS=0, importing jaxdamper appends
-    `--xla_cpu_experimental_ynn_fusion_type=` (no YNNPACK fusions) to XLA_FLAGS. Only for the
-    jaxlib minor version where it was measured: XLA aborts on a flag it does not know."""
+    1. No YNNPACK for small reductions. jaxlib 0.10 routes reduce fusions to YNNPACK, whose
+       fixed cost per call (tens of us) swamps the 5x5 products of the exact route: the
+       reference scene's RMS objective took 7.9 ms per trajectory with it and 2.6 ms without
+       (a vmap of 100 clearances: 31 and 244 per second), timed once when this was added.
+       Flag: `--xla_cpu_experimental_ynn_fusion_type=` (no YNNPACK fusions).
+    2. While loops compiled whole. XLA:CPU runs each operation of a loop body as a separate
+       "thunk", at a fixed cost of a fraction of a microsecond each; the exact route's event
+       search ran about 25,000 of them per trajectory (a profile of the reference scene), and
+       the hybrid route's diffrax loops as many per step. XLA's small-while-loop pass instead
+       compiles a loop into one function, for loops below a byte threshold; a threshold of
+       1e9 takes every loop (as pyhgf does for jaxlib 0.7-0.11). Measured once when this was
+       added, one process each way on this 2-core machine: the hybrid route on the reference
+       scene, Dopri5 at rtol 1e-6, 9.5-13.6 ms without, 3.6 ms with; Tsit5 at 1e-9, 20-22 ms
+       and 3.9 ms; the exact route's RMS objective 4.0 and 2.6 ms; a vmapped 200-clearance
+       sweep unchanged (1.8 ms per trajectory). Flag:
+       `--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000`.
+
+    Each is appended to XLA_FLAGS unless XLA_FLAGS already names its option (for 2: any
+    `xla_backend_extra_options`, which that flag would replace), and only if the backend has
+    not started yet, JAXDAMPER_XLA_FLAGS is not 0, and jaxlib is the minor version where it was
+    measured (XLA aborts on a flag it does not know). To compare on your machine, run
+    `jaxdamper bench --quick` with and without JAXDAMPER_XLA_FLAGS=0."""
     if _os.environ.get("JAXDAMPER_XLA_FLAGS", "1") == "0":
         return False
     flags = _os.environ.get("XLA_FLAGS", "")
-    if "ynn_fusion_type" in flags:
-        return False
     try:
         import jaxlib
 
@@ -37,7 +49,14 @@ def _tune_xla_cpu():
         return False
     if version != (0, 10):
         return False
-    _os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_experimental_ynn_fusion_type=").strip()
+    added = []
+    if "ynn_fusion_type" not in flags:
+        added.append("--xla_cpu_experimental_ynn_fusion_type=")
+    if "xla_backend_extra_options" not in flags:
+        added.append("--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000")
+    if not added:
+        return False
+    _os.environ["XLA_FLAGS"] = " ".join([flags] + added).strip()
     return True
 
 

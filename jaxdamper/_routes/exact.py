@@ -31,12 +31,15 @@ over one step $h$, $\int_0^h e^{A^\top t} Q e^{A t} dt$ comes from one exponenti
 matrix $\begin{bmatrix}-A^\top & Q\\0 & A\end{bmatrix}h$ (Van Loan 1978); longer spans are
 sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre.
 
-Speed (this machine, 2 cores, scene 1: 20 periods, 134 switches): 4.9 to 7.6 ms per trajectory
-in the committed work-precision runs (`experiments/bench_work_precision.py`); in a profile the
-search took about half. Two things made the difference, both about XLA:CPU's fixed cost
-per operation rather than arithmetic: small products written as fused elementwise reductions
-(`jaxdamper._linalg`), and no `lax.cond` or loop inside a segment (under `vmap` a batched cond
-becomes a select that broadcasts its operands, the tables included, to the whole batch).
+Speed (this machine, 2 cores, scene 1: 20 periods, 134 switches): see the README's speed
+section for the committed work-precision run. What made the difference is all about XLA:CPU's
+fixed cost per operation, not arithmetic: small products written as fused elementwise
+reductions (`jaxdamper._linalg`); no `lax.cond` or loop inside a segment (under `vmap` a
+batched cond becomes a select that broadcasts its operands, the tables included, to the whole
+batch); and loops compiled whole instead of one runtime "thunk" per operation (the XLA flag
+set in `jaxdamper._tune_xla_cpu`; a profile of scene 1 counted about 36,000 thunks per
+trajectory before it, most of them in the event search), which is also why the tables are
+built by a `lax.scan` over their levels.
 """
 
 from __future__ import annotations
@@ -253,21 +256,24 @@ def _replay_tables(model: LinearModel, h) -> _Tables:
         return c * mm(F[n:, n:].T, F[:n, n:])
 
     W1 = jax.vmap(lambda A, Qr, dt: jax.vmap(lambda Qf: w_step(A, Qf, dt))(Qr))(model.A, Q, h)  # (3, F, n, n)
-    Ps, Ws = [], []
-    for _ in range(L):
+
+    def level(carry, _):
+        P1, W1 = carry
         P = _powers(P1, K)  # (3, K+1, n, n)
         PT = jnp.swapaxes(P[:, :K], -1, -2)
         terms = mm(mm(PT[:, :, None], W1[:, None]), P[:, :K, None])  # (3, K, F, n, n)
         W = jnp.concatenate([jnp.zeros_like(terms[:, :1]), jnp.cumsum(terms, axis=1)], axis=1)
-        Ps.append(P)
-        Ws.append(W)
-        P1, W1 = P[:, K], W[:, K]
+        return (P[:, K], W[:, K]), (P, W)
+
+    # a scan over the levels, not a Python loop: XLA:CPU compiles a loop whole (see
+    # `jaxdamper._tune_xla_cpu`), where the unrolled levels ran as some 100 separate kernels
+    _, (Ps, Ws) = jax.lax.scan(level, (P1, W1), None, length=L)
     TP = jax.vmap(_taylor_table)(model.A)
     P_all = eqx.error_if(
-        jnp.stack(Ps), ~(jnp.all(jnp.isfinite(Ps[0])) & jnp.all(jnp.isfinite(Ws[0]))),
+        Ps, ~(jnp.all(jnp.isfinite(Ps[0])) & jnp.all(jnp.isfinite(Ws[0]))),
         "Exact route: the matrix exponential of one grid step overflowed (a regime matrix far from "
         "normal, or a non-finite parameter); check the scene's parameters.")
-    return _Tables(h=h, P=P_all, W=jnp.stack(Ws), TP=TP, Q=Q)
+    return _Tables(h=h, P=P_all, W=Ws, TP=TP, Q=Q)
 
 
 def _quad(Wf, z):
@@ -277,7 +283,7 @@ def _quad(Wf, z):
 
 def _entries(tb: _Tables, r, tau):
     """The table entries a segment of length tau (a value; no derivative flows here) in
-    regime r uses: (P entries (L, n, n), W entries (L, F, n, n), whole steps, within reach)."""
+    regime r uses: (L P entries (n, n), L W entries (F, n, n), whole steps, within reach)."""
     K, L = _K_REPLAY, _LEVELS
     tau = jnp.maximum(jax.lax.stop_gradient(tau), 0.0)
     n_steps = jnp.floor(tau / tb.h[r])
@@ -289,7 +295,7 @@ def _entries(tb: _Tables, r, tau):
         rest = rest // K
         Pe.append(tb.P[lvl, r, d])
         We.append(tb.W[lvl, r, d])
-    return jnp.stack(Pe), jnp.stack(We), n_steps, ok
+    return Pe, We, n_steps, ok  # lists over levels (a stack would be materialised under vmap)
 
 
 def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
@@ -304,7 +310,10 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
     U = mv(tb.TP[r], z)  # (13, n)
     tn = 0.5 * s * (1.0 + _GL_X)  # (8,)
-    V = tn[:, None] ** jnp.arange(_TAYLOR_ORDER + 1)[None, :]  # (8, 13)
+    V = [jnp.ones_like(tn)]
+    for _ in range(_TAYLOR_ORDER):
+        V.append(V[-1] * tn)
+    V = jnp.stack(V, axis=-1)  # (8, 13) powers, by products (pow is a libm call per entry)
     Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
     QZ = jnp.sum(tb.Q[r][None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
     ints = ints + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
@@ -603,9 +612,9 @@ class Exact(AbstractRoute):
         R = TPr[:, -1]
         for jj in range(_TAYLOR_ORDER - 1, -1, -1):
             R = R * s_rem[:, None, None] + TPr[:, jj]
-        Phi = Pe[:, 0]
+        Phi = Pe[0]
         for lvl in range(1, _LEVELS):
-            Phi = mm(Pe[:, lvl], Phi)
+            Phi = mm(Pe[lvl], Phi)
         Phi = mm(R, Phi)  # (E, n, n)
 
         def step(carry, inp):
