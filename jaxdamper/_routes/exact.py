@@ -20,11 +20,14 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
    unchanged and gives exactly the implicit-function-theorem derivative
    $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$, chained through the resets.
    Only the state is sequential: each segment's propagator $\Phi_j$ (its table entries times
-   the Taylor remainder, as one matrix) is formed for all segments at once before the scan,
-   the scan carries $z \leftarrow R_j(\Phi_j z)$ with the time correction, and the segments'
-   integrals are evaluated for all segments at once after it, from the start states and
-   lengths the scan returns (which carry the derivatives). Keeping the integrals out of the
-   scan halved the cost of a vmapped sweep (3.1 to 1.9 ms per trajectory, 200 clearances).
+   the Taylor remainder, as one matrix) is formed before the scan, the scan carries
+   $z \leftarrow R_j(\Phi_j z)$ with the time correction, and the segments' integrals are
+   evaluated after it, from the start states and lengths the scan returns (which carry the
+   derivatives). Keeping the integrals out of the scan halved the cost of a vmapped sweep (3.1
+   to 1.9 ms per trajectory, 200 clearances); forming propagators and integrals in `lax.map`
+   loops rather than vmaps over the segments, so that no segment's table entries are
+   materialised, took a lone trajectory from 2.5 to 2.0 ms and a 1000-clearance vmap from 409
+   to 462 per second (one-off A/B runs in one process, same values to 2e-16).
 
 Integrals of quadratic forms (the RMS of $x_1$, dissipated energies, external work) are exact:
 over one step $h$, $\int_0^h e^{A^\top t} Q e^{A t} dt$ comes from one exponential of the block
@@ -601,21 +604,26 @@ class Exact(AbstractRoute):
         _, r_before = jax.lax.scan(regimes, r0, Gd)
         T_prev = jnp.concatenate([jnp.zeros(1), T[:-1]])
         tau_s = jnp.where(valid, T - T_prev, 0.0)
-        Pe, We, n_steps, reach = jax.vmap(lambda r, tau: _entries(tb, r, tau))(r_before, tau_s)
 
-        # each segment's propagator, for all segments at once (vectorised over events, outside
-        # the sequential scan): Phi_j = e^{A s_j} prod_l P_{l, d_l}, the Taylor remainder
-        # e^{A s} as a matrix polynomial. The scan below then carries only the state (one
-        # matrix-vector product per event) and the switching-time correction
-        s_rem = tau_s - n_steps * tb.h[r_before]
-        TPr = tb.TP[r_before]  # (E, 13, n, n)
-        R = TPr[:, -1]
-        for jj in range(_TAYLOR_ORDER - 1, -1, -1):
-            R = R * s_rem[:, None, None] + TPr[:, jj]
-        Phi = Pe[0]
-        for lvl in range(1, _LEVELS):
-            Phi = mm(Pe[lvl], Phi)
-        Phi = mm(R, Phi)  # (E, n, n)
+        # each segment's propagator, for all segments before the sequential scan: Phi_j =
+        # e^{A s_j} prod_l P_{l, d_l}, the Taylor remainder e^{A s} as a matrix polynomial. The
+        # scan below then carries only the state (one matrix-vector product per event) and the
+        # switching-time correction. A lax.map, not a vmap: a loop compiled whole reads each
+        # segment's table entries in place, where a vmap would materialise them for every
+        # segment (under a sweep's vmap, for every segment of every member: about 1.8 MB each)
+        def propagator(args):
+            r, tau = args
+            Pe, _, n_i, reach_i = _entries(tb, r, tau)
+            s = tau - n_i * tb.h[r]
+            R = tb.TP[r, -1]
+            for jj in range(_TAYLOR_ORDER - 1, -1, -1):
+                R = R * s + tb.TP[r, jj]
+            Phi = Pe[0]
+            for lvl in range(1, _LEVELS):
+                Phi = mm(Pe[lvl], Phi)
+            return mm(R, Phi), n_i, reach_i
+
+        Phi, n_steps, reach = jax.lax.map(propagator, (r_before, tau_s))
 
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
@@ -685,8 +693,12 @@ class Exact(AbstractRoute):
         # the derivatives through the switches): segment j starts at event j-1 (or t = 0)
         z_start = jnp.concatenate([z0[None], zp[:-1]])
         t_start = jnp.concatenate([jnp.zeros(1), te[:-1]])
-        Iseg = jax.vmap(lambda r, z, tau, Pe_i, We_i, n_i: _apply(tb, r, z, tau, Pe_i, We_i, n_i)[1])(
-            r_before, z_start, jnp.where(valid, te - t_start, 0.0), Pe, We, jnp.where(valid, n_steps, 0.0))
+        def integrals(args):
+            r, z, tau, tau_search, ok = args
+            Pe, We, n_i, _ = _entries(tb, r, tau_search)
+            return _apply(tb, r, z, tau, Pe, We, jnp.where(ok, n_i, 0.0))[1]
+
+        Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), tau_s, valid))
         Iseg = jnp.where(valid[:, None], Iseg, 0.0)
         t1 = eqx.error_if(
             t1,
