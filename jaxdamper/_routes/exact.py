@@ -595,9 +595,9 @@ class Exact(AbstractRoute):
         tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY))
         n_forms = len(_FORMS)
 
-        # the table entries of every segment, gathered at once outside the scan (the search
-        # fixed the times): inside the scan, each step's gather would transpose to a scatter
-        # into the whole tables, and reverse mode would pay for the tables at every step
+        # the regime before each event and each segment's length, from the search (which fixed
+        # the times); the table entries are read in their own loops (`propagator`,
+        # `integrals`), not in the sequential scan, which carries only the state
         def regimes(r, g):
             return model.target[r, g], r
 
@@ -689,10 +689,11 @@ class Exact(AbstractRoute):
         (t_last, z_last, r_last), ys_c = jax.lax.scan(chunk, (jnp.zeros(()), z0, r0), xs_c)
         te, zm, zp, rfrom, rto, consistent = jax.tree_util.tree_map(
             lambda y: y.reshape((E,) + y.shape[2:]), ys_c)
-        # the segments' integrals, all at once from their start states and lengths (which carry
-        # the derivatives through the switches): segment j starts at event j-1 (or t = 0)
+        # the segments' integrals, after the scan, from their start states and lengths (which
+        # carry the derivatives through the switches): segment j starts at event j-1 (or t = 0)
         z_start = jnp.concatenate([z0[None], zp[:-1]])
         t_start = jnp.concatenate([jnp.zeros(1), te[:-1]])
+
         def integrals(args):
             r, z, tau, tau_search, ok = args
             Pe, We, n_i, _ = _entries(tb, r, tau_search)
