@@ -129,3 +129,31 @@ def test_ill_conditioned_impact_sequence_raises():
                      jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=2.0)
     with pytest.raises(Exception, match="impact sequence is ill-conditioned"):
         jd.simulate(scene, n_save=2)
+
+
+def _flags_after_import(env_extra):
+    """XLA_FLAGS and jaxdamper.XLA_TUNED in a fresh interpreter that imports jaxdamper."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXDAMPER_XLA_FLAGS")}
+    env.update(env_extra)
+    code = "import os, jaxdamper as jd; print(jd.XLA_TUNED); print(os.environ.get('XLA_FLAGS', ''))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    tuned, flags = out.stdout.splitlines()[-2:]
+    return tuned == "True", flags
+
+
+@pytest.mark.skipif(not jax.lib.__version__.startswith("0.10."), reason="the XLA:CPU settings apply to jaxlib 0.10 only")
+def test_xla_cpu_settings_are_added_once_and_never_over_the_users():
+    # a clean environment gets both settings
+    tuned, flags = _flags_after_import({})
+    assert tuned
+    assert "--xla_cpu_experimental_ynn_fusion_type=" in flags
+    assert "xla_cpu_small_while_loop_byte_threshold=1000000000" in flags
+    # a user's own backend options are left alone (the flag would replace them)
+    mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0"
+    tuned, flags = _flags_after_import({"XLA_FLAGS": mine})
+    assert flags.startswith(mine) and flags.count("xla_backend_extra_options") == 1
+    # and JAXDAMPER_XLA_FLAGS=0 turns both off
+    tuned, flags = _flags_after_import({"JAXDAMPER_XLA_FLAGS": "0"})
+    assert not tuned and flags == ""
