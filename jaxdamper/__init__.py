@@ -18,15 +18,18 @@ def _tune_xla_cpu():
        (a vmap of 100 clearances: 31 and 244 per second), timed once when this was added.
        Flag: `--xla_cpu_experimental_ynn_fusion_type=` (no YNNPACK fusions).
     2. While loops compiled whole. XLA:CPU runs each operation of a loop body as a separate
-       "thunk", at a fixed cost of a fraction of a microsecond each; the exact route's event
-       search ran about 25,000 of them per trajectory (a profile of the reference scene), and
-       the hybrid route's diffrax loops as many per step. XLA's small-while-loop pass instead
-       compiles a loop into one function, for loops below a byte threshold; a threshold of
-       1e9 takes every loop (as pyhgf does for jaxlib 0.7-0.11). Measured once when this was
-       added, one process each way on this 2-core machine: the hybrid route on the reference
-       scene, Dopri5 at rtol 1e-6, 9.5-13.6 ms without, 3.6 ms with; Tsit5 at 1e-9, 20-22 ms
-       and 3.9 ms; the exact route's RMS objective 4.0 and 2.6 ms; a vmapped 200-clearance
-       sweep unchanged (1.8 ms per trajectory). Flag:
+       "thunk", at a fixed cost of a fraction of a microsecond each. `python
+       experiments/profile_ops.py` counts, per call of the reference scene's RMS objective,
+       58,490 traced events on the exact route with XLA's defaults and 456 with this flag; on
+       the hybrid route (Dopri5, rtol 1e-6) at least 200,000 (5 calls filled the trace's 10^6
+       events) and 41,636 (its loop over segments stays uncompiled; the solves inside it
+       compile). XLA's small-while-loop pass compiles a loop into one function instead, for
+       loops below a byte threshold; a threshold of 1e9 takes every loop (as pyhgf does for
+       jaxlib 0.7-0.11). Measured once when this was added, one process each way on this 2-core
+       machine: the hybrid route on the reference scene, Dopri5 at rtol 1e-6, 9.5-13.6 ms
+       without, 3.6 ms with; Tsit5 at 1e-9, 20-22 ms and 3.9 ms; the exact route's RMS
+       objective 4.0 and 2.6 ms; a vmapped 200-clearance sweep unchanged (1.8 ms per
+       trajectory). Flag:
        `--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000`.
 
     Each is appended to XLA_FLAGS unless XLA_FLAGS already names its option (for 2: any

@@ -40,9 +40,9 @@ fixed cost per operation, not arithmetic: small products written as fused elemen
 reductions (`jaxdamper._linalg`); no `lax.cond` or loop inside a segment (under `vmap` a
 batched cond becomes a select that broadcasts its operands, the tables included, to the whole
 batch); and loops compiled whole instead of one runtime "thunk" per operation (the XLA flag
-set in `jaxdamper._tune_xla_cpu`; a profile of scene 1 counted about 36,000 thunks per
-trajectory before it, most of them in the event search), which is also why the tables are
-built by a `lax.scan` over their levels.
+set in `jaxdamper._tune_xla_cpu`; `python experiments/profile_ops.py` counts 58,490 traced
+events per call of scene 1's RMS objective with XLA's defaults and 456 with it), which is also
+why the tables are built by a `lax.scan` over their levels.
 """
 
 from __future__ import annotations
@@ -613,7 +613,7 @@ class Exact(AbstractRoute):
         # segment (under a sweep's vmap, for every segment of every member: about 1.8 MB each)
         def propagator(args):
             r, tau = args
-            Pe, _, n_i, reach_i = _entries(tb, r, tau)
+            Pe, _, n_i, reach_i = _entries(tb, r, tau)  # (`integrals` reads them again)
             s = tau - n_i * tb.h[r]
             R = tb.TP[r, -1]
             for jj in range(_TAYLOR_ORDER - 1, -1, -1):
@@ -621,9 +621,9 @@ class Exact(AbstractRoute):
             Phi = Pe[0]
             for lvl in range(1, _LEVELS):
                 Phi = mm(Pe[lvl], Phi)
-            return mm(R, Phi), n_i, reach_i
+            return mm(R, Phi), reach_i
 
-        Phi, n_steps, reach = jax.lax.map(propagator, (r_before, tau_s))
+        Phi, reach = jax.lax.map(propagator, (r_before, tau_s))
 
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
