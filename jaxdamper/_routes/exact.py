@@ -335,6 +335,11 @@ def _segment(tb: _Tables, r, z, tau):
     return zs, ints, ok
 
 
+def _no_tangents(tree):
+    """`tree` with every floating array behind `stop_gradient`."""
+    return jax.tree_util.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x, tree)
+
+
 def _integrals_dict(ints):
     return {name: ints[..., i] for i, name in enumerate(_FORMS)}
 
@@ -567,7 +572,10 @@ class Exact(AbstractRoute):
             Gd = Pc = jnp.zeros((E,), dtype=jnp.int64)
             Zs = jnp.zeros((E, model.n))
         else:
-            r0, T, Gd, Pc, Zs, n_ev, overflow = jax.lax.stop_gradient(self._search(model, scene, t1))
+            # the search is traced without tangents: stopping the gradient at its inputs, not
+            # only at its outputs, spares jax.grad a linearisation (and jacfwd a tangent-carrying
+            # while loop) of an event search whose derivatives are all discarded
+            r0, T, Gd, Pc, Zs, n_ev, overflow = self._search(*_no_tangents((model, scene, t1)))
         t1 = eqx.error_if(
             t1,
             overflow,
