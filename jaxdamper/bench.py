@@ -16,12 +16,15 @@ rtol 1e-3, 1e-6, 1e-9, and no Radau.
 
 Errors against the exact route: `err_rms` relative error of RMS(x1) over [0, t1], `err_state`
 max-norm of the state (x1, v1, x2, v2) at t1 relative to max|v1(0)|. Time: median of repeats
-after compilation (`compile_s` is the first call minus one run). One record per scene, method
+after compilation (`compile_s` is the first call minus one run) of what scipy's runs compute,
+the state at t1 and the RMS (for jaxdamper, one jitted function of the scene's parameters,
+`jd_timed`). One record per scene, method
 and tolerance in work_precision.json; a PNG per run (log-log, one line per method). A method
 that fails (step limit, an event lost) is recorded with its message and no error.
 
 Targets (issue 5) are measured in the same process and written to bench_targets.json:
-exact-route speed-up over scipy's fastest method at equal or better RMS accuracy, throughput of
+exact-route speed-up over scipy's fastest method at equal or better RMS accuracy (that method's
+rtol then loosened to the bar, and the two timed in alternation: `exact_vs_tuned_scipy`), throughput of
 a 1000-clearance vmap, value_and_grad / forward cost ratios, compile times.
 """
 
@@ -254,14 +257,23 @@ def time_it(fn, repeats):
     return out, med, max(first - med, 0.0)
 
 
-def jd_final(scene, route):
-    traj = jd.simulate(scene, route, n_save=2)
-    jax.block_until_ready(traj.x1)
-    return traj
+def jd_timed(scene, route, rms="rms_x1"):
+    """A call that computes what scipy's runs return, the state at t1 and the RMS, as one jitted
+    function of the scene's parameters (passed as arguments, so nothing is folded at compile
+    time), and brings those five numbers to the host. Timing `simulate` instead would add the
+    host-side cost of a whole `Trajectory` (some 30 arrays, and equinox's pytree handling) that
+    scipy's runs do not pay."""
+    import equinox as eqx
 
+    scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x) if isinstance(x, float) else x, scene)
+    dyn, static = eqx.partition(scene, eqx.is_array)
 
-def state_of(traj):
-    return np.array([float(traj.x1[-1]), float(traj.v1[-1]), float(traj.x2[-1]), float(traj.v2[-1])])
+    @jax.jit
+    def final(dyn):
+        tr = jd.simulate(eqx.combine(dyn, static), route, n_save=2)
+        return jnp.stack([tr.x1[-1], tr.v1[-1], tr.x2[-1], tr.v2[-1], getattr(tr, rms), tr.n_events, tr.v1[0]])
+
+    return lambda: np.asarray(final(dyn))
 
 
 SIZES = {  # rtols, scipy methods, hybrid solvers, smoothing widths, scenes
@@ -285,9 +297,9 @@ def run(out, quick=False, log=print, size=None):
         if only is not None and sname not in only:
             continue
         beam = scene.is_beam
-        ref, t_exact, c_exact = time_it(lambda: jd_final(scene, jd_route("exact", None, None, scene)), 5)
-        rms_ref, z_ref = float(ref.rms_tip), state_of(ref)
-        vscale = abs(float(ref.v1[0])) or 1.0  # the structure's initial velocity (at the damper on a beam)
+        y_ex, t_exact, c_exact = time_it(jd_timed(scene, jd_route("exact", None, None, scene), "rms_tip"), 7)
+        rms_ref, z_ref = float(y_ex[4]), y_ex[:4]
+        vscale = abs(float(y_ex[6])) or 1.0  # the structure's initial velocity (at the damper on a beam)
 
         def rec(method, rtol, rms, z, ms, comp, steps, error=None):
             r = dict(scene=sname, method=method, rtol=rtol, err_rms=None, err_state=None, ms_per_trajectory=ms,
@@ -301,13 +313,13 @@ def run(out, quick=False, log=print, size=None):
             e = "failed: " + error[:60] if error else f"err_rms {r['err_rms']:.2e} err_state {r['err_state']:.2e}"
             log(f"{sname:18s} {method:28s} rtol {rtol!s:7s} {ms:9.2f} ms  {e}")
 
-        rec("jaxdamper exact", None, rms_ref, z_ref, 1e3 * t_exact, c_exact, int(ref.n_events))
+        rec("jaxdamper exact", None, rms_ref, z_ref, 1e3 * t_exact, c_exact, int(y_ex[5]))
         for solver in [] if beam else hybrid_solvers:  # the beam runs on the exact route only
             for rtol in rtols:
                 name = f"jaxdamper hybrid {solver}"
                 try:
-                    tr, t, c = time_it(lambda: jd_final(scene, jd_route(name, rtol, None, scene)), 3)
-                    rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, int(tr.n_events))
+                    y, t, c = time_it(jd_timed(scene, jd_route(name, rtol, None, scene)), 3)
+                    rec(name, rtol, float(y[4]), y[:4], 1e3 * t, c, int(y[5]))
                 except Exception as err:  # noqa: BLE001 - a failing method is a result
                     rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
         if not beam and not isinstance(scene.damper.contact, jd.Restitution):
@@ -315,8 +327,8 @@ def run(out, quick=False, log=print, size=None):
                 for rtol in rtols[1:]:
                     name = f"jaxdamper smooth Tsit5 eps={eps_rel:g}d"
                     try:
-                        tr, t, c = time_it(lambda: jd_final(scene, jd_route("smooth Tsit5", rtol, eps_rel, scene)), 3)
-                        rec(name, rtol, float(tr.rms_x1), state_of(tr), 1e3 * t, c, None)
+                        y, t, c = time_it(jd_timed(scene, jd_route("smooth Tsit5", rtol, eps_rel, scene)), 3)
+                        rec(name, rtol, float(y[4]), y[:4], 1e3 * t, c, None)
                     except Exception as err:  # noqa: BLE001
                         rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
         t1 = float(scene.t1)
@@ -361,8 +373,10 @@ def measure_targets(records, quick, log, tiny=False):
     if ok:
         best = min(ok, key=lambda r: r["ms_per_trajectory"])
         t["exact_vs_fastest_scipy_at_rms_err_1e-10"] = dict(
-            scipy=best["method"], scipy_rtol=best["rtol"], scipy_ms=best["ms_per_trajectory"],
-            exact_ms=ex["ms_per_trajectory"], speedup=best["ms_per_trajectory"] / ex["ms_per_trajectory"], target=100)
+            exact_vs_tuned_scipy(sc, best, max(1e-10, ex["err_rms"]), log),
+            grid=dict(scipy=best["method"], scipy_rtol=best["rtol"], scipy_ms=best["ms_per_trajectory"],
+                      exact_ms=ex["ms_per_trajectory"], speedup=best["ms_per_trajectory"] / ex["ms_per_trajectory"]),
+            target=100)
     hy = [r for r in records if r["scene"] == "reference" and r["method"].startswith("jaxdamper hybrid")
           and r["err_rms"] is not None]
     sp = [r for r in records if r["scene"] == "reference" and r["method"].startswith("scipy") and r["err_rms"] is not None]
@@ -410,6 +424,41 @@ def measure_targets(records, quick, log, tiny=False):
                                          compile_forward_s=cf, compile_grad_s=cg,
                                          target=4 if label == "exact" else 6)
     return _log_targets(t, log)
+
+
+def exact_vs_tuned_scipy(sc, best, bar, log, rounds=5):
+    """The exact route against scipy's fastest method at the accuracy bar, fairly: the method's
+    rtol loosened from the decade grid's (by 10^(1/3) steps) for as long as its RMS error stays
+    within `bar`, then both timed in alternation (`rounds` times one scipy run and ten exact
+    calls), each by its minimum, so that a busy minute slows both."""
+    method, kind = best["method"].split()[1:3]
+    events = kind == "events"
+    fe = jd_timed(sc, jd_route("exact", None, None, sc), "rms_tip")
+    rms_ref = float(fe()[4])
+    rtol, err = best["rtol"], best["err_rms"]
+    for k in (2, 1):  # loosest first
+        r = best["rtol"] * 10 ** (k / 3)
+        y, _ = scipy_run(sc, method, r, events)
+        e = abs(math.sqrt(y[4] / float(sc.t1)) - rms_ref) / rms_ref
+        if e <= bar:
+            rtol, err = r, e
+            break
+    te, ts = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        scipy_run(sc, method, rtol, events)
+        ts.append(time.perf_counter() - t0)
+        for _ in range(10):
+            t0 = time.perf_counter()
+            fe()
+            te.append(time.perf_counter() - t0)
+    out = dict(scipy=best["method"], scipy_rtol=rtol, scipy_err_rms=err, scipy_ms=1e3 * min(ts),
+               exact_ms=1e3 * min(te), speedup=min(ts) / min(te), scipy_ms_median=1e3 * statistics.median(ts),
+               exact_ms_median=1e3 * statistics.median(te), speedup_median=statistics.median(ts) / statistics.median(te),
+               timing=f"interleaved, {rounds} rounds of 1 scipy run and 10 exact calls; minimum (median beside it)")
+    log(f"exact vs {best['method']} at rtol {rtol:.2g} (err_rms {err:.1e}): {out['speedup']:.0f}x by minimum, "
+        f"{out['speedup_median']:.0f}x by median")
+    return out
 
 
 def sweep_throughput(n, sharded=False):

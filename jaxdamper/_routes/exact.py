@@ -11,7 +11,12 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
    extremum exactly (Newton on $\dot\ell$) and testing its sign, so a contact whose entry and
    exit fall inside one interval is not missed. Within an interval the guard is a degree-12
    polynomial in time (the Taylor series of $e^{A s}$ from the grid state, tabulated once per
-   trajectory), and brackets are refined by safeguarded Newton on it.
+   trajectory), and brackets are refined by safeguarded Newton on it. Scanning and refining
+   are separate loops: blocks are scanned until one holds a flagged interval, which is refined
+   once, so a short block wastes little past the switch. One-off A/B in one process, scene 1's
+   RMS objective: refinement inside the scanning loop at block 32 (before) 1.39 ms, its
+   value_and_grad 5.02 ms, a 1000-clearance vmap 741/s; separate loops at block 32 1.35 ms,
+   4.97 ms, 635/s, bitwise the same results; at block 8 (the default) 1.20 ms, 4.70 ms, 755/s.
 2. **Replay** (differentiable, a fixed-length, branch-free `lax.scan` over `max_events`). Each
    segment is propagated from the previous switch through per-trajectory tables (`_replay_tables`:
    $e^{A k 32^l h}$ for base-32 digits $k$ of the segment's length in steps $h$, and a Taylor
@@ -351,7 +356,12 @@ class Exact(AbstractRoute):
     - `n_grid`: search grid points per shortest period of each regime (default 32). It bounds
       nothing about accuracy (there is no step error); it sets how finely the search looks for
       sign changes and interior extrema of the switching functions.
-    - `block`: look-ahead grid points evaluated at once (default 32).
+    - `block`: look-ahead grid points evaluated at once (default 8: scene 1's RMS objective
+      took 1.16 ms at 8, 1.18 at 4, 1.25 at 16 and 1.38 at 32, one-off runs in one process).
+      Grid states are products from the block's start, so the block changes them at round-off;
+      how far that carries depends on the scene's conditioning (scene 1's 1000-clearance sweep:
+      the RMS of 191 clearances moved by more than 1e-9 relative between blocks 32 and 8, at
+      most 2.8e-4, where the rattling is chaotic; the gradient at the reference, 4e-8).
     - `max_events`: size of the event buffer, a static bound on the number of switches in
       [0, t1] (each contact is two). Exceeding it raises an error that says so.
     - `graze_margin`: interior minima whose Hermite estimate lies within
@@ -364,7 +374,7 @@ class Exact(AbstractRoute):
     """
 
     n_grid: int = eqx.field(static=True, default=32)
-    block: int = eqx.field(static=True, default=32)
+    block: int = eqx.field(static=True, default=8)
     max_events: int = eqx.field(static=True, default=256)
     graze_margin: float = eqx.field(static=True, default=1e-2)
     linear: bool = eqx.field(static=True, default=False)
@@ -453,11 +463,9 @@ class Exact(AbstractRoute):
                 piece = ell_at(g, root, C)[4]
                 return jnp.where(has, root, jnp.inf), piece
 
-            def cond(c):
-                return ~c[3]
-
-            def body(c):
-                tc, zc, first = c[0], c[1], c[2]
+            def scan_block(tc, zc, first):
+                """The first flagged interval of the block from grid state zc at time tc: whether
+                there is one, what refine needs of it, and the block's end."""
                 Z = mv(P[r], zc)  # (K+1, n)
                 tk = tc + ks * dt
                 ell, dell, ddell = _guard_values(GD[r], model.sign[r], Z)
@@ -479,27 +487,53 @@ class Exact(AbstractRoute):
                 flag = flag & (tk[:-1, None] < t1)
                 anyk = jnp.any(flag, axis=1)
                 kstar = jnp.argmax(anyk)
-                found_any = jnp.any(anyk)
-                z_a = Z[kstar]
-                C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
+                found = jnp.any(anyk)
+                at_k = (Z[kstar], a[kstar], b[kstar], da[kstar], db[kstar], kind[kstar], flag[kstar], tk[kstar],
+                        tk[kstar + 1], Z[kstar + 1])
+                return found, at_k, tk[K], Z[K]
 
-                # refine both guards of the first flagged interval at once (a guard that is not
+            # two loops: the inner one only scans blocks for a flagged interval (cheap; a short
+            # block wastes little past the event), the outer one refines each flagged interval
+            # once, and goes on scanning after it when it holds no switch (a graze candidate
+            # that stays clear). Refining inside the scanning loop cost its fixed work at every
+            # block, which made short blocks slow.
+            _, at_shape, _, _ = jax.eval_shape(scan_block, t, z, jnp.asarray(True))
+            at0 = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), at_shape)
+
+            def scan_cond(c):
+                return ~(c[3] | c[4])
+
+            def scan_body(c):
+                tc, zc, first, _, _, _ = c
+                found, at_k, t_end, z_end = scan_block(tc, zc, first)
+                return (jnp.where(found, tc, t_end), jnp.where(found, zc, z_end), first & found, found,
+                        ~found & (t_end >= t1), at_k)
+
+            def cond(c):
+                return ~c[3]
+
+            def body(c):
+                tc, zc, first = c[0], c[1], c[2]
+                _, _, _, found, _, at_k = jax.lax.while_loop(
+                    scan_cond, scan_body, (tc, zc, first, jnp.asarray(False), jnp.asarray(False), at0))
+                z_a, a_k, b_k, da_k, db_k, kind_k, flag_k, t_k, t_k1, z_k1 = at_k
+                flag_k = flag_k & found
+                C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
+                # refine both guards of the flagged interval at once (a guard that is not
                 # flagged there skips its Newton loops and is discarded)
                 roots, pieces = jax.vmap(
                     lambda g, C_, a_, b_, da_, db_, kd: refine(g, C_, dt, a_, b_, da_, db_, kd)
-                )(jnp.arange(2), C, a[kstar], b[kstar], da[kstar], db[kstar], jnp.where(flag[kstar], kind[kstar], -1))
-                roots = jnp.where(flag[kstar], roots, jnp.inf)
+                )(jnp.arange(2), C, a_k, b_k, da_k, db_k, jnp.where(flag_k, kind_k, -1))
+                roots = jnp.where(flag_k, roots, jnp.inf)
                 gbest = jnp.argmin(roots)
-                tbest = tk[kstar] + roots[gbest]
-                hit = found_any & jnp.isfinite(roots[gbest]) & (tbest <= t1)
-                # where to continue if nothing was hit
-                adv = jnp.where(found_any, kstar + 1, K)
-                t_next = jnp.where(found_any, tk[kstar + 1], tk[K])
-                z_next = Z[adv]
-                done_now = hit | (t_next >= t1)
+                tbest = t_k + roots[gbest]
+                hit = found & jnp.isfinite(roots[gbest]) & (tbest <= t1)
+                # where to continue if nothing was hit: after the flagged interval, or (none
+                # flagged up to t1) done
+                done_now = hit | ~found | (t_k1 >= t1)
                 t_ev = jnp.where(hit, tbest, jnp.inf)
                 s_ev = jnp.where(hit, roots[gbest], 0.0)
-                return t_next, z_next, jnp.asarray(False), done_now, t_ev, gbest, pieces[gbest], z_a, s_ev
+                return t_k1, z_k1, jnp.asarray(False), done_now, t_ev, gbest, pieces[gbest], z_a, s_ev
 
             init = (t, z, jnp.asarray(True), jnp.asarray(False), jnp.inf, jnp.asarray(0), jnp.asarray(0), z, 0.0)
             out = jax.lax.while_loop(cond, body, init)
