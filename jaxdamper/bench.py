@@ -373,7 +373,9 @@ def measure_targets(records, quick, log, tiny=False):
     if ok:
         best = min(ok, key=lambda r: r["ms_per_trajectory"])
         t["exact_vs_fastest_scipy_at_rms_err_1e-10"] = dict(
-            exact_vs_tuned_scipy(sc, best, max(1e-10, ex["err_rms"]), log),
+            exact_vs_tuned_scipy(sc, best, max(1e-10, ex["err_rms"]), log, looser=min(
+                (r["rtol"] for r in records if r["scene"] == "reference" and r["method"] == best["method"]
+                 and r["rtol"] > best["rtol"]), default=None)),
             grid=dict(scipy=best["method"], scipy_rtol=best["rtol"], scipy_ms=best["ms_per_trajectory"],
                       exact_ms=ex["ms_per_trajectory"], speedup=best["ms_per_trajectory"] / ex["ms_per_trajectory"]),
             target=100)
@@ -426,17 +428,19 @@ def measure_targets(records, quick, log, tiny=False):
     return _log_targets(t, log)
 
 
-def exact_vs_tuned_scipy(sc, best, bar, log, rounds=5):
+def exact_vs_tuned_scipy(sc, best, bar, log, looser=None, rounds=5):
     """The exact route against scipy's fastest method at the accuracy bar, fairly: the method's
-    rtol loosened from the decade grid's (by 10^(1/3) steps) for as long as its RMS error stays
-    within `bar`, then both timed in alternation (`rounds` times one scipy run and ten exact
-    calls), each by its minimum, so that a busy minute slows both."""
+    rtol loosened from the grid's (in 10^(1/3) steps, up to the next grid rtol `looser`, which
+    missed the bar) to the loosest that stays within `bar`, then both timed in alternation
+    (`rounds` times one scipy run and ten exact calls), each by its minimum, so that a busy
+    minute slows both."""
     method, kind = best["method"].split()[1:3]
     events = kind == "events"
     fe = jd_timed(sc, jd_route("exact", None, None, sc), "rms_tip")
     rms_ref = float(fe()[4])
     rtol, err = best["rtol"], best["err_rms"]
-    for k in (2, 1):  # loosest first
+    k_max = round(3 * math.log10((looser or 1e3 * rtol) / rtol)) - 1
+    for k in range(k_max, 0, -1):  # loosest first
         r = best["rtol"] * 10 ** (k / 3)
         y, _ = scipy_run(sc, method, r, events)
         e = abs(math.sqrt(y[4] / float(sc.t1)) - rms_ref) / rms_ref
