@@ -420,10 +420,22 @@ def measure_targets(records, quick, log, tiny=False):
             vg = jax.jit(jax.value_and_grad(fr))
         else:
             vg = jax.jit(lambda q: (fr(q), jax.jacfwd(fr)(q)))
-        _, tf, cf = time_it(lambda: jax.block_until_ready(fwd(p)), 3)
-        _, tg, cg = time_it(lambda: jax.block_until_ready(vg(p)), 3)
+        _, _, cf = time_it(lambda: jax.block_until_ready(fwd(p)), 1)
+        _, _, cg = time_it(lambda: jax.block_until_ready(vg(p)), 1)
+        # the two calls in alternation, each by its minimum (a median of a few separate
+        # repeats moved this ratio by 2x between runs on this machine)
+        tfs, tgs = [], []
+        calls = 5 if tiny else 15
+        for _ in range(calls):
+            for f, ts in ((fwd, tfs), (vg, tgs)):
+                t0 = time.perf_counter()
+                jax.block_until_ready(f(p))
+                ts.append(time.perf_counter() - t0)
+        tf, tg = min(tfs), min(tgs)
         t[f"grad_{label}_{mode}"] = dict(forward_ms=1e3 * tf, value_and_grad_ms=1e3 * tg, ratio=tg / tf,
+                                         ratio_median=statistics.median(tgs) / statistics.median(tfs),
                                          compile_forward_s=cf, compile_grad_s=cg,
+                                         timing=f"interleaved, {calls} calls each; minimum (ratio_median beside it)",
                                          target=4 if label == "exact" else 6)
     return _log_targets(t, log)
 
