@@ -292,12 +292,15 @@ def run(out, quick=False, log=print, size=None):
     size = size or ("quick" if quick else "full")
     rtols, scipy_methods, hybrid_solvers, eps_rels, only = SIZES[size]
     quick = size != "full"
-    records = []
+    records, exact_ref = [], None
     for sname, scene in scenes(quick).items():
         if only is not None and sname not in only:
             continue
         beam = scene.is_beam
-        y_ex, t_exact, c_exact = time_it(jd_timed(scene, jd_route("exact", None, None, scene), "rms_tip"), 7)
+        exact_fn = jd_timed(scene, jd_route("exact", None, None, scene), "rms_tip")
+        if sname == "reference":
+            exact_ref = exact_fn  # compiled once; the target is timed again in alternation
+        y_ex, t_exact, c_exact = time_it(exact_fn, 7)
         rms_ref, z_ref = float(y_ex[4]), y_ex[:4]
         vscale = abs(float(y_ex[6])) or 1.0  # the structure's initial velocity (at the damper on a beam)
 
@@ -357,14 +360,15 @@ def run(out, quick=False, log=print, size=None):
                     except Exception as err:  # noqa: BLE001
                         rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
     (out / "work_precision.json").write_text(json.dumps(records, indent=1))
-    targets = measure_targets(records, quick, log, tiny=size == "tiny")
+    targets = measure_targets(records, quick, log, tiny=size == "tiny", exact_fn=exact_ref)
     (out / "bench_targets.json").write_text(json.dumps(targets, indent=1))
     chart(records, out / "work_precision.png")
     return records, targets
 
 
-def measure_targets(records, quick, log, tiny=False):
-    """Issue 5's targets, as ratios measured in this process (`tiny`: no sweep, no hybrid gradient)."""
+def measure_targets(records, quick, log, tiny=False, exact_fn=None):
+    """Issue 5's targets, as ratios measured in this process (`tiny`: no sweep, no hybrid
+    gradient; `exact_fn`: the reference scene's `jd_timed` exact route, if already compiled)."""
     t = {}
     sc = jd.io.reference_scene()
     ex = next(r for r in records if r["scene"] == "reference" and r["method"] == "jaxdamper exact")
@@ -373,7 +377,7 @@ def measure_targets(records, quick, log, tiny=False):
     if ok:
         best = min(ok, key=lambda r: r["ms_per_trajectory"])
         t["exact_vs_fastest_scipy_at_rms_err_1e-10"] = dict(
-            exact_vs_tuned_scipy(sc, best, max(1e-10, ex["err_rms"]), log, looser=min(
+            exact_vs_tuned_scipy(sc, best, max(1e-10, ex["err_rms"]), log, exact_fn=exact_fn, looser=min(
                 (r["rtol"] for r in records if r["scene"] == "reference" and r["method"] == best["method"]
                  and r["rtol"] > best["rtol"]), default=None)),
             grid=dict(scipy=best["method"], scipy_rtol=best["rtol"], scipy_ms=best["ms_per_trajectory"],
@@ -440,7 +444,7 @@ def measure_targets(records, quick, log, tiny=False):
     return _log_targets(t, log)
 
 
-def exact_vs_tuned_scipy(sc, best, bar, log, looser=None, rounds=5):
+def exact_vs_tuned_scipy(sc, best, bar, log, exact_fn=None, looser=None, rounds=5):
     """The exact route against scipy's fastest method at the accuracy bar, fairly: the method's
     rtol loosened from the grid's (in 10^(1/3) steps, up to the next grid rtol `looser`, which
     missed the bar) to the loosest that stays within `bar`, then both timed in alternation
@@ -448,7 +452,7 @@ def exact_vs_tuned_scipy(sc, best, bar, log, looser=None, rounds=5):
     minute slows both."""
     method, kind = best["method"].split()[1:3]
     events = kind == "events"
-    fe = jd_timed(sc, jd_route("exact", None, None, sc), "rms_tip")
+    fe = exact_fn or jd_timed(sc, jd_route("exact", None, None, sc), "rms_tip")
     rms_ref = float(fe()[4])
     rtol, err = best["rtol"], best["err_rms"]
     k_max = round(3 * math.log10((looser or 1e3 * rtol) / rtol)) - 1

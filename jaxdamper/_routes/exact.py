@@ -516,8 +516,8 @@ class Exact(AbstractRoute):
                 tc, zc, first = c[0], c[1], c[2]
                 _, _, _, found, _, at_k = jax.lax.while_loop(
                     scan_cond, scan_body, (tc, zc, first, jnp.asarray(False), jnp.asarray(False), at0))
+                # (with nothing found, flag_k is all False: the scan's last block flagged nothing)
                 z_a, a_k, b_k, da_k, db_k, kind_k, flag_k, t_k, t_k1, z_k1 = at_k
-                flag_k = flag_k & found
                 C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
                 # refine both guards of the flagged interval at once (a guard that is not
                 # flagged there skips its Newton loops and is discarded)
