@@ -45,6 +45,8 @@ from ._scene import (  # noqa: E402
     NoForcing as NoForcing,
     Scene as Scene,
     TimeFunction as TimeFunction,
+    SampledForce as SampledForce,
+    WhiteNoise as WhiteNoise,
 )
 from ._simulate import simulate as simulate  # noqa: E402
 from ._trajectory import (  # noqa: E402
@@ -114,3 +116,4 @@ def __getattr__(name):
                       "use the return value of jaxdamper.configure_xla_cpu()", DeprecationWarning, stacklevel=2)
         return _config._applied
     raise AttributeError(f"module 'jaxdamper' has no attribute {name!r}")
+from ._noise import H2Estimate as H2Estimate, h2_estimate as h2_estimate  # noqa: E402

@@ -35,6 +35,7 @@ import numpy as np
 
 from ._continuation import frequency_response
 from ._contact import KelvinVoigt
+from ._scene import NoForcing
 from ._model import RIGHT, linear_model
 from ._optimise import OptimiseResult, _to_constrained, _to_unconstrained, get_params, set_params, start_bounds
 from ._periodic import SteadyState, _amplitude, _flow, _newton, _Problem, _steady_from
@@ -327,26 +328,31 @@ def _project_simplex(v):
 
 
 # ---------------------------------------------------------------------------- white noise
-def _linear_limit(scene):
-    law = scene.damper.contact
+def _is_linear_limit(scene):
+    """d = 0 with an unclamped Kelvin-Voigt contact (a traced d counts as not zero)."""
     d = scene.damper.d
-    if not isinstance(law, KelvinVoigt) or (not isinstance(d, jax.core.Tracer) and float(d) != 0.0):
-        raise NotImplementedError(
-            "The h2 objective is exact for the linear limit (d = 0, unclamped KelvinVoigt); an "
-            "impacting damper's white-noise variance needs an ensemble of random-force "
-            "trajectories, which jaxdamper does not offer yet."
-        )
+    return (isinstance(scene.damper.contact, KelvinVoigt) and not isinstance(d, jax.core.Tracer)
+            and float(d) == 0.0)
 
 
-def h2_variance(scene):
-    r"""$\sigma_{x_1}^2 k^2/(\pi S_0 \omega)$ of the linear limit under white-noise force
-    (module docstring); differentiable in every parameter."""
-    _linear_limit(scene)
+def h2_variance(scene, **ensemble):
+    r"""$\sigma_{x_1}^2 k^2/(\pi S_0 \omega)$ under white-noise force (module docstring).
+
+    In the linear limit (d = 0, unclamped `KelvinVoigt`) it is exact (a Lyapunov equation),
+    independent of $S_0$ and differentiable in every parameter. Otherwise the scene needs a
+    `WhiteNoise(S0)` forcing (an impacting damper's response depends on the noise level), and
+    the value is the ensemble mean of `h2_estimate` (keywords `ensemble` passed on), which
+    refuses differentiation (`jaxdamper._noise`: no usable gradient); use `h2_estimate` for its
+    standard error."""
+    if not _is_linear_limit(scene):
+        from ._noise import h2_members
+
+        return jnp.mean(h2_members(scene, **ensemble))
     st = scene.structure
     w = st.omega
     # the contact regime of the model with d = 0 is the linear 2-dof system (its wall-offset
     # column multiplies d/2 = 0): the same matrices the exact route propagates
-    A = linear_model(scene).A[RIGHT][:4, :4]
+    A = linear_model(eqx.tree_at(lambda s: s.forcing, scene, NoForcing())).A[RIGHT][:4, :4]
     b = jnp.array([0.0, 1.0 / st.M, 0.0, 0.0])
     S0 = 1.0
     Q = 2.0 * jnp.pi * S0 * jnp.outer(b, b)

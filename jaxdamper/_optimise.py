@@ -110,15 +110,22 @@ def objective_fn(scene, objective="rms", route=None):
 
     `objective` is a name in `OBJECTIVES` (rms, energy-integral, final-energy over [0, t1];
     slow-mode = `late_energy`; h2 = `h2_variance`, the white-noise variance of the linear
-    limit) or a function of a `Trajectory`. Integrals are exact on the exact
+    limit; an impacting damper's is `h2_estimate`, which has no gradient) or a function of a `Trajectory`. Integrals are exact on the exact
     route."""
     if isinstance(objective, str) and objective not in OBJECTIVES:
         raise ValueError(f"Unknown objective `{objective}`; known: {', '.join(OBJECTIVES)}.")
     if objective == "slow-mode":
         return lambda params: late_energy(set_params(scene, params), route)
     if objective == "h2":
-        from ._design import h2_variance
+        from ._design import _is_linear_limit, h2_variance
 
+        if not _is_linear_limit(scene):
+            raise ValueError(
+                "The h2 objective of an impacting damper is an ensemble estimate with a sampling "
+                "error and no usable gradient (a random trajectory's pathwise derivative through "
+                "its impacts grows without bound): use jd.h2_estimate(scene) for its value and "
+                "standard error, over a grid of the design parameter with a common key."
+            )
         return lambda params: h2_variance(set_params(scene, params))
     if objective == "frf-peak":
         raise ValueError(

@@ -100,6 +100,11 @@ class AbstractForcing(eqx.Module):
         f = jnp.abs(jnp.stack([self(t0), self(0.5 * (t0 + t1)), self(t1)]))
         return 2.0 * jnp.max(f)
 
+    def knots(self):
+        """Times where the force is not smooth, which the hybrid route makes step ends (diffrax's
+        `step_ts`); None for a smooth force."""
+        return None
+
 
 class NoForcing(AbstractForcing):
     """Free vibration (the paper's case)."""
@@ -189,6 +194,94 @@ class TimeFunction(AbstractForcing):
         if self.sup is not None:
             return self.sup
         return super().bound(t0, t1)
+
+
+class SampledForce(AbstractForcing):
+    r"""A force known at equally spaced times and linear in between: $F(i\,\Delta t) =$
+    `values[i]`, held at the last value beyond the last sample. Hybrid and smooth routes.
+
+    Its bound over a step is the largest $|F|$ at the samples the step touches (exact for a
+    linear interpolant), so the hybrid route's free-flight check is rigorous, and the samples
+    are the solver's step ends (`knots`), where the force's slope jumps.
+
+    **Arguments:**
+    - `values`: the force in N at $t_i = i\,\Delta t$, a 1-d array of at least two samples.
+    - `dt`: the sample spacing $\Delta t$ in s, > 0.
+    """
+
+    values: jnp.ndarray
+    dt: jnp.ndarray
+
+    def __init__(self, values, dt):
+        values = jnp.asarray(values, dtype=jnp.float64)
+        if values.ndim != 1 or values.shape[0] < 2:
+            raise ValueError(f"Argument `values` must be a 1-d array of >= 2 samples, but has shape {values.shape}.")
+        self.values = values
+        self.dt = as_float("dt", dt)
+
+    def __check_init__(self):
+        check("dt", self.dt)
+
+    def _index(self, t):
+        s = jnp.clip(t / self.dt, 0.0, self.values.shape[0] - 1.0)
+        i = jnp.clip(jnp.floor(s), 0, self.values.shape[0] - 2).astype(int)
+        return i, s - i
+
+    def __call__(self, t):
+        i, frac = self._index(jnp.asarray(t, dtype=jnp.float64))
+        return self.values[i] + frac * (self.values[i + 1] - self.values[i])
+
+    def bound(self, t0, t1):
+        idx = jnp.arange(self.values.shape[0])
+        lo = jnp.floor(jnp.minimum(t0, t1) / self.dt)
+        hi = jnp.ceil(jnp.maximum(t0, t1) / self.dt)
+        inside = (idx >= lo) & (idx <= hi)
+        inside = inside | (idx == self.values.shape[0] - 1) & (lo >= self.values.shape[0] - 1)
+        return jax.lax.stop_gradient(jnp.max(jnp.where(inside, jnp.abs(self.values), 0.0)))
+
+    def knots(self):
+        return jnp.arange(self.values.shape[0]) * self.dt
+
+
+class WhiteNoise(AbstractForcing):
+    r"""Gaussian white-noise force on the main mass, of two-sided spectral density $S_0$:
+    $E[F(t)F(t+\tau)] = 2\pi S_0\,\delta(\tau)$ (so $\sigma_{x_1}^2 = \pi S_0/(kc)$ for the
+    bare structure).
+
+    A random process, not a function of time: `jd.h2_estimate` simulates realisations of it
+    (`realisation`), and `simulate` refuses it. In the linear limit `jd.h2_variance` needs no
+    realisation (a Lyapunov equation).
+
+    **Arguments:**
+    - `S0`: the two-sided force spectral density in N^2 s/rad, > 0.
+    """
+
+    S0: jnp.ndarray
+
+    def __init__(self, S0):
+        self.S0 = as_float("S0", S0)
+
+    def __check_init__(self):
+        check("S0", self.S0)
+
+    def __call__(self, t):
+        raise TypeError(
+            "A WhiteNoise forcing is a random process, not a function of time: use jd.h2_estimate "
+            "for its statistics, or simulate one realisation, "
+            "scene.forcing.realisation(key, n, dt) (a SampledForce)."
+        )
+
+    def bound(self, t0, t1):
+        return self(t0)
+
+    def realisation(self, key, n, dt) -> SampledForce:
+        r"""`n` samples of the noise at spacing `dt`, linear in between: independent normal
+        values of variance $2\pi S_0/\Delta t$, whose interpolant has the spectral density
+        $S_0\,\mathrm{sinc}^4(\omega\Delta t/2)$ (flat to $-(\omega\Delta t)^2/6$ relative at
+        frequency $\omega$)."""
+        dt = as_float("dt", dt)
+        sigma = jnp.sqrt(2.0 * jnp.pi * self.S0 / dt)
+        return SampledForce(sigma * jax.random.normal(key, (int(n),), dtype=jnp.float64), dt)
 
 
 class InitialState(eqx.Module):
@@ -390,7 +483,8 @@ class Scene(eqx.Module):
     - `damper`: an `ImpactDamper` (or `BeamDamper`).
     - `initial`: an `InitialState` (or `BeamInitial`).
     - `t1`: horizon in s, > 0 (the simulation covers [0, t1]).
-    - `forcing`: `NoForcing()` (default), `Harmonic(...)` or `TimeFunction(...)`.
+    - `forcing`: `NoForcing()` (default), `Harmonic(...)`, `TimeFunction(...)`, `SampledForce(...)`
+      or `WhiteNoise(...)` (for `h2_estimate`; `simulate` takes a realisation of it).
 
     Example:
         >>> import jaxdamper as jd

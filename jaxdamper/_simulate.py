@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from ._routes.base import AbstractRoute
 from ._routes.exact import Exact
-from ._scene import Scene
+from ._scene import Scene, WhiteNoise
 from ._contact import unclamped
 from ._validate import traced
 
@@ -69,6 +69,11 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"Argument `scene` must be a Scene, but is {type(scene).__name__}.")
+    if isinstance(scene.forcing, WhiteNoise):
+        raise TypeError(
+            "Argument `scene` has a WhiteNoise forcing, a random process: simulate one realisation "
+            "(scene.forcing.realisation(key, n, dt), a SampledForce), or use jd.h2_estimate."
+        )
     if route is None:
         route = default_route(scene)
     if not isinstance(route, AbstractRoute):

@@ -133,6 +133,8 @@ RANGES: dict[str, Range] = {
     "Omega": Range(**_POS, unit=" rad/s"),
     "phase": Range(),
     "bound": Range(**_NONNEG, unit=" N"),
+    "S0": Range(**_POS, unit=" N^2 s/rad"),
+    "dt": Range(**_POS, unit=" s"),
     # cantilever beam, its damper and initial state
     "l": Range(**_POS, unit=" m"),
     "rho": Range(**_POS, unit=" kg/m^3"),

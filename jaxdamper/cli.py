@@ -91,6 +91,32 @@ def cmd_steady(args):
     return 0
 
 
+def cmd_h2(args):
+    """The white-noise mean square of x1: exact in the linear limit, else an ensemble estimate."""
+    import jaxdamper as jd
+
+    scene = jd.io.load_scene(args.scene)
+    if scene.is_beam:
+        raise ValueError(f"{args.scene}: structure.kind: h2 is computed for sdof structures, not cantilever")
+    from ._design import _is_linear_limit
+
+    if _is_linear_limit(scene):
+        out = {"value": float(jd.h2_variance(scene)), "stderr": 0.0, "method": "lyapunov"}
+    else:
+        if not isinstance(scene.forcing, jd.WhiteNoise):
+            raise ValueError(f"{args.scene}: forcing: an impacting damper's h2 needs a white-noise forcing block "
+                             '({"kind": "white-noise", "S0": ...}): its response depends on the noise level')
+        est = jd.h2_estimate(scene, members=args.members, horizon=args.horizon, burn_in=args.burn_in,
+                             key=args.seed)
+        out = {**est.as_dict(), "method": "ensemble"}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    err = f" +- {out['stderr']:.3g} (standard error, {out['members']} members)" if out["method"] == "ensemble" else " (exact)"
+    print(f"h2 = sigma_x1^2 k^2/(pi S0 omega) = {out['value']:.6g}{err}")
+    return 0
+
+
 def _band(text, flag, n_default=None):
     parts = text.split(":")
     try:
@@ -350,6 +376,14 @@ def build_parser():
     st.add_argument("--json", action="store_true", help="print one JSON object instead of drawing")
     st.add_argument("--out", default="jaxdamper-out", help="folder for the figure (without --json)")
     st.set_defaults(func=cmd_steady)
+    h2 = sub.add_parser("h2", help="white-noise mean square of x1 (exact linear limit, or an ensemble)")
+    h2.add_argument("scene", help="scene file (JSON); an impacting damper needs a white-noise forcing block")
+    h2.add_argument("--members", type=int, default=16, help="ensemble members (default 16)")
+    h2.add_argument("--horizon", type=float, default=None, help="measured seconds per member (default 100 periods)")
+    h2.add_argument("--burn-in", type=float, default=None, help="seconds before measuring (default 3/(zeta omega))")
+    h2.add_argument("--seed", type=int, default=0, help="random seed (the same seed, the same realisations)")
+    h2.add_argument("--json", action="store_true", help="print one JSON object")
+    h2.set_defaults(func=cmd_h2)
     fq = sub.add_parser("frf", help="frequency-response curve by continuation in Omega")
     fq.add_argument("scene", help="scene file (JSON) with a harmonic forcing block (its Omega is ignored)")
     fq.add_argument("--Omega", required=True, metavar="LO:HI:N", help="band and spacing in rad/s")

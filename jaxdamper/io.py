@@ -10,7 +10,9 @@
 ```
 Contact laws: `kelvin-voigt` (`omega1`, `zeta1`, or `k1`, `c1`; optional `clamped`),
 `hunt-crossley` (`K`, `chi`, optional `n` = 1.5, `clamped`), `restitution` (`alpha`).
-`forcing` is optional (`{"kind": "none"}` by default). Errors name the key and the range.
+`forcing` is optional (`{"kind": "none"}` by default); `{"kind": "white-noise", "S0": ...}` is a
+white-noise force of two-sided spectral density S0 in N^2 s/rad (`jaxdamper h2`, `h2_estimate`).
+Errors name the key and the range.
 
 A cantilever beam (Section 4; on a beam the force of `forcing` acts at the tip):
 ```
@@ -34,7 +36,7 @@ import sys
 from pathlib import Path
 
 from ._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution, unclamped
-from ._scene import SDOF, Harmonic, ImpactDamper, InitialState, NoForcing, Scene
+from ._scene import SDOF, Harmonic, ImpactDamper, InitialState, NoForcing, Scene, WhiteNoise
 from ._validate import RANGES
 
 
@@ -179,7 +181,7 @@ _CONTACT_KEYS = {"law", "omega1", "zeta1", "k1", "c1", "clamped", "K", "chi", "n
 _SDOF_KEYS = {**{k: f"structure.{k}" for k in ("M", "omega", "zeta")}, "mu": "damper.mu", "d": "damper.d",
               **{k: f"damper.contact.{k}" for k in _CONTACT_KEYS - {"law"}},
               **{k: f"initial.{k}" for k in ("x1", "v1", "x2", "v2")}, "t1": "t1",
-              **{k: f"forcing.{k}" for k in ("F", "Omega", "phase")}}
+              **{k: f"forcing.{k}" for k in ("F", "Omega", "phase", "S0")}}
 _BEAM_KEYS = {**_SDOF_KEYS, **{k: f"structure.{k}" for k in ("l", "rho", "E", "S", "I", "zeta", "modes",
                                                                "phi_dot", "hub")},
               "m": "damper.m", "x0": "damper.x0", **{k: f"initial.{k}" for k in ("P", "at", "tip", "y0", "v2")}}
@@ -239,7 +241,7 @@ def _scene_from_dict(data):
              positive=False)
     initial = InitialState(**x)
     t1 = _num(data, "t1", "")
-    f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase"}, required=False)
+    f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase", "S0"}, required=False)
     forcing = _forcing(f)
     return Scene(structure=structure, damper=damper, initial=initial, t1=t1, forcing=forcing)
 
@@ -289,7 +291,7 @@ def _beam_scene(data, s) -> Scene:
     at = _num(i, "at", "initial", hi=geo["l"]) if "at" in i else None
     initial = BeamInitial(**{k: _num(i, k, "initial", default=0.0) for k in ("P", "tip", "y0", "v2")}, at=at)
     t1 = _num(data, "t1", "")
-    f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase"}, required=False)
+    f = _obj(data, "forcing", "", {"kind", "F", "Omega", "phase", "S0"}, required=False)
     forcing = _forcing(f)
     return Scene(beam, damper, initial, t1, forcing)
 
@@ -300,18 +302,20 @@ def _forcing(f):
     rad/s; phase in rad, default 0). Keys of another kind are refused, not ignored."""
     forcing = NoForcing()
     if f is not None:
-        kind = _kind(f, "kind", "forcing", ("none", "harmonic"))
+        kind = _kind(f, "kind", "forcing", ("none", "harmonic", "white-noise"))
+        own = {"none": set(), "harmonic": {"F", "Omega", "phase"}, "white-noise": {"S0"}}[kind]
+        extra = sorted(set(f) - {"kind"} - own)
+        if extra:
+            raise SceneFileError(f"forcing.{extra[0]}: not a key of kind {kind} (harmonic forcing has F, "
+                                 "Omega, phase; white-noise has S0)")
         if kind == "harmonic":
             forcing = Harmonic(
                 _num(f, "F", "forcing"),
                 _num(f, "Omega", "forcing"),
                 _num(f, "phase", "forcing", default=0.0),
             )
-        else:
-            extra = sorted(set(f) - {"kind"})
-            if extra:
-                raise SceneFileError(f"forcing.{extra[0]}: not a key of kind none "
-                                     "(only harmonic forcing has F, Omega, phase)")
+        elif kind == "white-noise":
+            forcing = WhiteNoise(_num(f, "S0", "forcing"))
     return forcing
 
 
@@ -320,10 +324,12 @@ def _forcing_to_dict(forcing):
     if isinstance(forcing, Harmonic):
         return {"kind": "harmonic", "F": float(forcing.F), "Omega": float(forcing.Omega),
                 "phase": float(forcing.phase)}
+    if isinstance(forcing, WhiteNoise):
+        return {"kind": "white-noise", "S0": float(forcing.S0)}
     if isinstance(forcing, NoForcing):
         return None
     raise SceneFileError(f"forcing: a {type(forcing).__name__} forcing has no scene-file form "
-                         "(scene files hold none or harmonic forcing)")
+                         "(scene files hold none, harmonic or white-noise forcing)")
 
 
 def load_scene(path) -> Scene:

@@ -407,7 +407,7 @@ def test_forcing_block_keys(beam):
 
 
 HARM = {"kind": "harmonic", "F": 1.0, "Omega": 6.0}
-ONE_OF = r"must be one of none, harmonic, but is "
+ONE_OF = r"must be one of none, harmonic, white-noise, but is "
 
 
 @pytest.mark.parametrize("block, match", [
@@ -426,8 +426,13 @@ ONE_OF = r"must be one of none, harmonic, but is "
     (dict(HARM, F=True), r"^forcing\.F: must be a number, but is true"),
     (dict(HARM, Omega=[6.0]), r"^forcing\.Omega: must be a number, but is \[6\.0\]"),
     (dict(HARM, phase=None), r"^forcing\.phase: must be a number, but is null"),
-    (dict(HARM, amplitude=1.0), r"^forcing\.amplitude: unknown key \(allowed: F, Omega, kind, phase\)"),
+    (dict(HARM, amplitude=1.0), r"^forcing\.amplitude: unknown key \(allowed: F, Omega, S0, kind, phase\)"),
     ({"kind": "none", "F": 1.0}, r"^forcing\.F: not a key of kind none"),
+    ({"kind": "white-noise"}, r"^forcing\.S0: missing"),
+    ({"kind": "white-noise", "S0": 0.0}, r"^forcing\.S0: must be > 0\.0 \(finite\), but is 0\.0"),
+    ({"kind": "white-noise", "S0": -1.0}, r"^forcing\.S0: must be > 0\.0 \(finite\), but is -1\.0"),
+    ({"kind": "white-noise", "S0": 1e-3, "F": 1.0}, r"^forcing\.F: not a key of kind white-noise"),
+    ({"kind": "harmonic", "F": 1.0, "Omega": 6.0, "S0": 1.0}, r"^forcing\.S0: not a key of kind harmonic"),
     ("harmonic", r'^forcing: must be an object, but is "harmonic"'),
     ([1.0, 6.0], r"^forcing: must be an object"),
 ])
@@ -443,3 +448,39 @@ def test_time_function_has_no_scene_file_form():
     sc = _sdof_scene("kelvin-voigt", jd.TimeFunction(jnp.cos, bound=1.0))
     with pytest.raises(jd.io.SceneFileError, match="forcing: a TimeFunction forcing has no scene-file form"):
         jd.io.scene_to_dict(sc)
+
+
+def test_white_noise_block_round_trips():
+    sc = jd.io.scene_from_dict(_scene_dict({"kind": "white-noise", "S0": 2.5e-3}))
+    assert isinstance(sc.forcing, jd.WhiteNoise) and float(sc.forcing.S0) == 2.5e-3
+    assert jd.io.scene_to_dict(sc)["forcing"] == {"kind": "white-noise", "S0": 2.5e-3}
+
+
+def test_sampled_force_on_the_hybrid_route_against_reference():
+    """A piecewise-linear force through random samples (a white-noise realisation's form): the
+    same checks and tolerances as the harmonic cases, the reference interpolating the samples
+    itself (np.interp). Its bound over a step is the largest |sample| the step touches, and its
+    samples are the solver's step ends."""
+    rng = np.random.default_rng(7)
+    dt = 0.05
+    values = 2.0 * F0 * rng.standard_normal(int(T1 / dt) + 1)
+    force = jd.SampledForce(values, dt)
+    scene = _sdof_scene("kelvin-voigt", force)
+    tr = jd.simulate(scene, HYBRID, ts=TS)
+    grid = np.arange(values.size) * dt
+    _check_against_reference(tr, _sdof_reference("kelvin-voigt", lambda t: float(np.interp(t, grid, values))))
+    # the interpolant, its bound and its knots
+    t = np.linspace(0.0, T1, 1001)
+    # round-off: frac = t/dt - i carries ~ (T1/dt) eps = 1e-14 absolute, times jumps of up to ~10 N
+    np.testing.assert_allclose(np.asarray(jax.vmap(force)(jnp.asarray(t))), np.interp(t, grid, values),
+                               rtol=0, atol=1e-12)
+    assert float(force.bound(0.12, 0.18)) == np.max(np.abs(values[2:5]))
+    assert float(force.bound(0.0, T1)) == np.max(np.abs(values))
+    assert float(force.bound(T1 + 1.0, T1 + 2.0)) == abs(values[-1])  # held beyond the last sample
+    np.testing.assert_allclose(np.asarray(force.knots()), grid, rtol=1e-15)
+    with pytest.raises(NotImplementedError, match="exact route handles"):
+        jd.simulate(scene, jd.Exact())
+    with pytest.raises(ValueError, match="`values` must be a 1-d array"):
+        jd.SampledForce([1.0], dt)
+    with pytest.raises(ValueError, match="`dt`"):
+        jd.SampledForce(values, 0.0)

@@ -364,6 +364,10 @@ class Hybrid(AbstractRoute):
     def supports(self, scene):
         if scene.is_beam:
             return "the hybrid route handles SDOF structures; a beam runs on the exact route (Kelvin-Voigt or restitution contact)"
+        d = scene.damper.d
+        if not isinstance(d, jax.core.Tracer) and float(d) == 0.0:
+            return ("the hybrid route needs a clearance d > 0 (at d = 0 the two walls coincide and its "
+                    "event logic does not apply); the linear limit runs on the exact route")
         return None
 
     def run(self, scene, ts):
@@ -394,7 +398,8 @@ class Hybrid(AbstractRoute):
             dt_free, dt_contact = None, self.step_bound(scene)
         else:
             dt_free = dt_contact = self.dtmax
-        controller = _GuardedController(diffrax.PIDController(rtol=self.rtol, atol=self.atol), system,
+        pid = diffrax.PIDController(rtol=self.rtol, atol=self.atol, step_ts=scene.forcing.knots())
+        controller = _GuardedController(pid, system,
                                         dt_contact=dt_contact, dt_free=dt_free, ell_floor=1e-10 * scale0)
         root = _BracketedNewton(rtol=self.root_rtol, atol=self.root_atol)
 
