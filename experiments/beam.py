@@ -20,18 +20,14 @@ impact mass at rest in the middle of its clearance (`jd.io.TABLE1_SCENE`).
 Writes beam.json and beam.png.
 """
 
-import argparse
-import json
 import math
-import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import jaxdamper as jd
-from jaxdamper import _beam as B
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
@@ -44,8 +40,8 @@ def scene(x0=0.59, d=1e-3, t1=0.2, modes="auto"):
 
 
 def eq36_terms():
-    beta = B.frequency_roots(2)
-    w = np.asarray(B.natural_frequencies(beta, **{k: T1[k] for k in ("l", "rho", "E", "S", "I")}))
+    beta = jd.beam.frequency_roots(2)
+    w = np.asarray(jd.beam.natural_frequencies(beta, **{k: T1[k] for k in ("l", "rho", "E", "S", "I")}))
     m, C, K = 2.1e-3, 20.0, 0.8e5
     w_in, xi = math.sqrt(K / m), C / (2 * math.sqrt(K * m))
     out = {
@@ -64,8 +60,6 @@ def eq36_terms():
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     res = {"eq36": eq36_terms()}
     e = res["eq36"]
     print(f"Eq. 36: Table 1 gives omega = {e['omega_table1'][0]:.1f}, {e['omega_table1'][1]:.1f} rad/s "
@@ -111,11 +105,11 @@ def main(out, quick):
     freqs = np.fft.rfftfreq(n_frf, T_frf / n_frf) * 2 * np.pi
     for label, x0, d in (("without", 0.59, 10.0), ("x0=10mm", 0.01, 1e-3), ("x0=300mm", 0.3, 1e-3),
                          ("x0=590mm", 0.59, 1e-3)):
-        t0 = time.perf_counter()
+        sw = Stopwatch()
         tr = jd.simulate(scene(x0=x0, d=d, t1=T_frf), route, ts=jnp.asarray(ts))
         H = np.abs(np.fft.rfft(np.asarray(tr.tip))) * (T_frf / n_frf) / 0.05  # m per N
         frf[label] = H
-        print(f"FRF {label}: {int(tr.impacts.count)} contacts, {time.perf_counter() - t0:.1f} s")
+        print(f"FRF {label}: {int(tr.impacts.count)} contacts, {sw.seconds:.1f} s")
     w_tab = e["omega_table1"]
     peaks = {}
     for label, H in frf.items():
@@ -140,11 +134,7 @@ def main(out, quick):
     i = int(np.argmin(v))
     print(f"position: best x0 = {xs[i]:.3f} m (tip RMS {float(v[i]):.4e}, bare {float(bare.rms_tip):.4e})")
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(13, 8))
     ax[0, 0].plot(np.asarray(bare.ts), 1e3 * np.asarray(bare.tip), lw=0.6, color="0.6", label="without damper")
     ax[0, 0].plot(np.asarray(with_d.ts), 1e3 * np.asarray(with_d.tip), lw=0.8, label="damper at x0 = 0.59 m")
@@ -171,13 +161,10 @@ def main(out, quick):
     ax[1, 1].set_xlabel("x0 (m)"), ax[1, 1].set_ylabel("tip RMS over 0.2 s (mm)"), ax[1, 1].legend(fontsize=8)
     ax[1, 1].set_title("damper position (arrows: AD gradient)")
     fig.tight_layout()
-    fig.savefig(out / "beam.png", dpi=110)
-    (out / "beam.json").write_text(json.dumps(res, indent=1))
+    save_figure(fig, out, "beam.png", dpi=110)
+    save_json(out, "beam.json", res)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args()
+    a = parser(__doc__).parse_args()
     main(a.out, a.quick)

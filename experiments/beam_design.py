@@ -21,18 +21,15 @@ under vmap its while loops run every member to the slowest one's count.
 Writes beam_design.json and beam_design.png.
 """
 
-import argparse
 import itertools
-import json
-import time
 import warnings
-from pathlib import Path
 
 import jax
 import numpy as np
 import optax
 
 import jaxdamper as jd
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
@@ -40,8 +37,6 @@ BOUNDS = {"x0": (0.3, 0.6), "d": (1e-4, 5e-3), "zeta1": (0.02, 2.0)}
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     scene = jd.io.table1_scene(t1=0.05)
     route = jd.Exact(max_events=256)
     f_raw = jd.objective_fn(scene, "rms-tip", route)
@@ -49,7 +44,7 @@ def main(out, quick):
     bare = float(jd.simulate(jd.io.table1_scene(t1=0.05, damper={"d": 10.0}), route, n_save=2).rms_tip)
     res = {"bare_rms_tip": bare, "table1_point": {"x0": 0.59, "d": 1e-3, "zeta1": float(scene.damper.contact.law.zeta1)}}
     res["table1_point"]["rms_tip"] = float(f(res["table1_point"] | {}))
-    t0 = time.perf_counter()
+    sw = Stopwatch()
     xs = np.linspace(0.35, 0.6, 4 if quick else 6)
     ds = np.geomspace(2e-4, 4e-3, 4 if quick else 7)
     zs = np.array([0.1, 0.3, 0.77, 1.5])
@@ -57,7 +52,7 @@ def main(out, quick):
     for x, d, z in itertools.product(xs, ds, zs):
         grid.append(dict(x0=float(x), d=float(d), zeta1=float(z), rms_tip=float(f({"x0": x, "d": d, "zeta1": z}))))
     best = min(grid, key=lambda g: g["rms_tip"])
-    res["sweep"] = {"points": grid, "best": best, "seconds": time.perf_counter() - t0}
+    res["sweep"] = {"points": grid, "best": best, "seconds": sw.seconds}
     print(f"bare tip RMS {bare:.4e}; Table 1 point {res['table1_point']['rms_tip']:.4e}; sweep best "
           f"{best['rms_tip']:.4e} at x0 {best['x0']:.3f}, d {1e3 * best['d']:.2f} mm, zeta1 {best['zeta1']} "
           f"({len(grid)} points, {res['sweep']['seconds']:.0f} s)")
@@ -67,7 +62,7 @@ def main(out, quick):
     for start in ({"x0": 0.45, "d": 1e-3, "zeta1": 0.3}, {"x0": 0.55, "d": 3e-4, "zeta1": 1.0}):
         chk = jd.check_gradient(f_raw, start)
         for name in ("L-BFGS raw", "Adam smoothed"):
-            t0 = time.perf_counter()
+            sw = Stopwatch()
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", jd.RoughGradientWarning)
                 if name == "L-BFGS raw":
@@ -80,7 +75,7 @@ def main(out, quick):
                              raw_at_end=float(f(end)), steps=r.steps, reason=r.reason, flagged_rough=bool(caught),
                              start_check={"ad": chk.ad, "fd_1e-3": chk.fd_coarse, "fd_1e-4": chk.fd_fine,
                                           "informative": chk.informative},
-                             seconds=time.perf_counter() - t0))
+                             seconds=sw.seconds))
             print(f"{name:14s} from {start}: x0 {end['x0']:.4f}, d {1e3 * end['d']:.3f} mm, zeta1 {end['zeta1']:.3f}; "
                   f"raw tip RMS {runs[-1]['raw_at_end']:.4e} ({r.steps} steps, {r.reason}; rough: {bool(caught)}; "
                   f"{runs[-1]['seconds']:.0f} s)")
@@ -96,13 +91,9 @@ def main(out, quick):
         print(f"{run['method']}: raw objective at the end point above the best line-sweep point by "
               + ", ".join(f"{k} {100 * g:.2f}%" for k, g in run["line_min_gap"].items()))
     res["runs"] = runs
-    (out / "beam_design.json").write_text(json.dumps(res, indent=1))
+    save_json(out, "beam_design.json", res)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(1, 4, figsize=(18, 4))
     for j, z in enumerate(zs):
         for x in xs:
@@ -121,12 +112,9 @@ def main(out, quick):
         ax[i + 1].set_xlabel(k), ax[i + 1].set_title(f"line sweeps through the end points: {k}")
         ax[i + 1].legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(out / "beam_design.png", dpi=110)
+    save_figure(fig, out, "beam_design.png", dpi=110)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args()
+    a = parser(__doc__).parse_args()
     main(a.out, a.quick)

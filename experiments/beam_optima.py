@@ -19,24 +19,20 @@ y0* = -2 zeta1 (1 + mu) v0 / (mu omega) (`analytic.x20_opt_energy_integral`) at 
 Writes beam_optima.json and beam_optima.png.
 """
 
-import argparse
-import json
-from pathlib import Path
-
 import numpy as np
 
 import jaxdamper as jd
-from jaxdamper import _beam as B
 from jaxdamper import analytic
+from _common import load_json, parser, pyplot, save_figure, save_json
 
 GEO = dict(l=0.6, rho=2700.0, E=7e10, S=3.6e-4, I=2.7e-8)
 M_IMPACT = 2.1e-3
 
 
 def case(mode, x0, zeta1, modes, horizon_decays=30.0):
-    beta = B.frequency_roots(max(modes, mode))
-    w = np.asarray(B.natural_frequencies(beta, *GEO.values()))
-    psi0 = float(B.mode_shape(beta[mode - 1], x0 / GEO["l"]))
+    beta = jd.beam.frequency_roots(max(modes, mode))
+    w = np.asarray(jd.beam.natural_frequencies(beta, *GEO.values()))
+    psi0 = float(jd.beam.mode_shape(beta[mode - 1], x0 / GEO["l"]))
     Mk = GEO["rho"] * GEO["S"] * GEO["l"]
     mu = M_IMPACT * psi0**2 / Mk
     v0 = 1e-3
@@ -58,8 +54,6 @@ def case(mode, x0, zeta1, modes, horizon_decays=30.0):
 
 
 def main(out):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     recs = []
     node = 0.7834 * GEO["l"]
     todo = [(1, 0.59, z, n) for z in (0.05, 0.117, 0.3) for n in (1, 4)]
@@ -72,16 +66,12 @@ def main(out):
               f"mu_eff = {r['mu_eff']:.4g}, y0 beam {r['y0_beam']:.5g} vs SDOF {r['y0_sdof']:.5g} "
               f"(gap {r['rel_gap']:.2e}; objective {r['objective']:.5g} vs {r['objective_at_sdof']:.5g} at the SDOF y0)",
               flush=True)
-    (out / "beam_optima.json").write_text(json.dumps(recs, indent=1))
-    plot(recs, node, out / "beam_optima.png")
+    save_json(out, "beam_optima.json", recs)
+    plot(recs, node, out)
 
 
-def plot(recs, node, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def plot(recs, node, out):
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     m1 = [r for r in recs if r["mode"] == 1]
     for modes, mk in ((1, "o"), (4, "s")):
@@ -98,16 +88,12 @@ def plot(recs, node, path):
     ax[1].set_xlabel("x0 - (mode 2's node) (m)"), ax[1].legend(fontsize=8)
     ax[1].set_title("mode 2 near its node (zeta1 = 0.1)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, out, "beam_optima.png", dpi=110)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--plot-only", action="store_true", help="redraw the PNG from the JSON")
-    a = p.parse_args()
+    a = parser(__doc__, quick=False, plot_only=True).parse_args()
     if a.plot_only:
-        plot(json.loads((Path(a.out) / "beam_optima.json").read_text()), 0.7834 * GEO["l"],
-             Path(a.out) / "beam_optima.png")
+        plot(load_json(a.out, "beam_optima.json"), 0.7834 * GEO["l"], a.out)
     else:
         main(a.out)

@@ -1,6 +1,6 @@
 """Speed of steady states and frequency responses against the brute-force alternative.
 
-    python experiments/bench_forced.py            # writes experiments/results/bench_forced.{json,png}
+    python experiments/bench_forced.py [--out experiments/results]   # writes bench_forced.{json,png}
 
 Scene: the reference damper (mu = 0.05, d = 0.0796, Kelvin-Voigt omega1 = 50 omega, zeta1 = 0.1)
 under F = 0.2 N; its symmetric two-impact orbit at Omega = 4.5 rad/s (stable, largest
@@ -19,18 +19,16 @@ from __future__ import annotations
 
 import json
 import math
-import time
-from pathlib import Path
 
 import numpy as np
 
 import jaxdamper as jd
+from jaxdamper import plot
 from jaxdamper.paper import bench as B
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
-if hasattr(jd, "configure_xla_cpu"):
-    jd.configure_xla_cpu()
+jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
-OUT = Path(__file__).parent / "results"
 SEED = np.array([0.0, 1.0, 0.0, 1.0])
 
 
@@ -58,18 +56,18 @@ def scipy_settle(Omega, rtol=1e-11, tol=1e-9, max_periods=2000):
 def best_of(fn, repeats=5):
     times = []
     for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
+        with Stopwatch() as sw:
+            out = fn()
+        times.append(sw.seconds)
     return out, min(times), float(np.median(times))
 
 
-def main():
+def main(out):
     Omega = 4.5
     scene = scene_at(Omega)
-    t = time.perf_counter()
-    ss = jd.periodic(scene)
-    compile_s = time.perf_counter() - t
+    with Stopwatch() as sw:
+        ss = jd.periodic(scene)
+    compile_s = sw.seconds
     guess = ss.state0 * (1 + 1e-3)
     res = {"scene": "reference damper, F = 0.2 N, Omega = 4.5 rad/s, two-impact orbit",
            "orbit": ss.as_dict(), "compile_and_first_s": compile_s}
@@ -87,23 +85,20 @@ def main():
     print(json.dumps(res["steady"], indent=1), flush=True)
     Omegas = np.linspace(4.0, 5.2, 200)
     jd.frequency_response(scene, Omegas[:20])  # compile what the curve needs beyond the orbit
-    t = time.perf_counter()
-    fr = jd.frequency_response(scene, Omegas)
-    t_fr = time.perf_counter() - t
+    with Stopwatch() as sw:
+        fr = jd.frequency_response(scene, Omegas)
+    t_fr = sw.seconds
     sample = np.linspace(4.0, 5.2, 5)
-    t = time.perf_counter()
-    for W in sample:
-        scipy_settle(W)
-    t_sp5 = time.perf_counter() - t
+    with Stopwatch() as sw:
+        for W in sample:
+            scipy_settle(W)
+    t_sp5 = sw.seconds
     res["frf"] = {"points": int(len(fr.Omega)), "branches": int(len(fr.branch_ends)), "jaxdamper_s": t_fr,
                   "scipy_200_transients_s_estimated": t_sp5 / len(sample) * 200,
                   "ratio": t_sp5 / len(sample) * 200 / t_fr, "target_s": 5.0}
     print(json.dumps(res["frf"], indent=1), flush=True)
-    OUT.mkdir(exist_ok=True)
-    (OUT / "bench_forced.json").write_text(json.dumps(res, indent=1))
-    from jaxdamper import plot
-
-    plt = plot._plt()
+    save_json(out, "bench_forced.json", res)
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     names = ["jaxdamper\nfrom guess", "jaxdamper\nfrom seed", "scipy\ntransient"]
     vals = [res["steady"]["jaxdamper_from_guess_ms"], res["steady"]["jaxdamper_from_seed_ms"],
@@ -117,8 +112,8 @@ def main():
     axes[1].set_title(f"{len(fr.Omega)} points in {t_fr:.2f} s (scipy transients: "
                       f"{res['frf']['scipy_200_transients_s_estimated']:.0f} s est.)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(OUT / "bench_forced.png", dpi=120)
+    save_figure(fig, out, "bench_forced.png", dpi=120)
 
 
 if __name__ == "__main__":
-    main()
+    main(parser(__doc__, quick=False).parse_args().out)

@@ -6,21 +6,17 @@ Writes work_precision.json (one record per scene, method, tolerance), bench_targ
 work_precision.png; prints the table. `jaxdamper bench [--quick]` runs the same.
 """
 
-import argparse
-import json
 from pathlib import Path
 
 from jaxdamper.paper import bench
 import jaxdamper
+from _common import parser, save_json
 
 jaxdamper.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    ap.add_argument("--quick", action="store_true")
-    a = ap.parse_args()
+    a = parser(__doc__).parse_args()
     for name, d in bench.scene_dicts().items():  # keep experiments/scenes/ in step with the benchmark
-        (Path(__file__).parent / "scenes" / f"{name}.json").write_text(json.dumps(d, indent=1))
+        save_json(Path(__file__).parent / "scenes", f"{name}.json", d)
     records, _ = bench.run(a.out, a.quick)
     print(bench.table(records))

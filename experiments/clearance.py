@@ -20,12 +20,8 @@ masses released together at v0 = 1 (x2 = 0), horizon 20 periods; mu = 0.02, 0.05
 Writes clearance.json and clearance.png.
 """
 
-import argparse
-import json
 import math
-import time
 import warnings
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +30,7 @@ import optax
 
 import jaxdamper as jd
 from jaxdamper.paper.reproduce import clearance_scene
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
@@ -44,8 +41,6 @@ scene = clearance_scene  # the Fig. 6 scene, shared with `jaxdamper reproduce`
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     route = jd.Exact(max_events=768)
     n = 60 if quick else 200
     a0 = float(jd.simulate(scene(0.05, 1e3), route, n_save=2).rms_x1)  # no impact: the bare RMS
@@ -54,11 +49,11 @@ def main(out, quick):
     for mu in (0.02, 0.05, 0.1):
         f = jd.objective_fn(scene(mu, 0.1), "rms", route)
         vg = jax.jit(jax.vmap(jax.value_and_grad(lambda d: f({"d": d}))))
-        t0 = time.perf_counter()
-        v, g = vg(jnp.asarray(ratios * a0))
-        v.block_until_ready()
+        with Stopwatch() as sw:
+            v, g = vg(jnp.asarray(ratios * a0))
+            v.block_until_ready()
         fig6["mu"][str(mu)] = {"rms_over_A0": (np.asarray(v) / a0).tolist(), "drms_dd": np.asarray(g).tolist(),
-                               "seconds": time.perf_counter() - t0}
+                               "seconds": sw.seconds}
         best = int(np.argmin(v))
         print(f"mu = {mu}: min RMS/A0 = {float(v[best]) / a0:.3f} at d/A0 = {ratios[best]:.3f} "
               f"({n} clearances with gradients in {fig6['mu'][str(mu)]['seconds']:.1f} s)")
@@ -92,24 +87,20 @@ def main(out, quick):
     for start in (2.0, 5.0, 10.0):
         for name, fn, opt, steps in (("naive L-BFGS", f20, None, 30),
                                      ("smoothed Adam", smooth_rel, optax.adam(0.05), 60)):
-            t0 = time.perf_counter()
+            sw = Stopwatch()
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", jd.RoughGradientWarning)
                 res = jd.optimise(fn, {"d": start * a0}, optimiser=opt, bounds={"d": (0.0, None)}, max_steps=steps)
             runs.append(dict(objective=name, start_over_A0=start, d_over_A0=res.optimum["d"] / a0,
                              value_over_A0=res.value_end / a0, steps=res.steps, reason=res.reason,
-                             flagged_rough=bool(caught), seconds=time.perf_counter() - t0))
+                             flagged_rough=bool(caught), seconds=sw.seconds))
             print(f"{name:14s} from d/A0 = {start}: d/A0 = {res.optimum['d'] / a0:.3f}, "
                   f"objective/A0 = {res.value_end / a0:.4f} ({res.reason}; flagged rough: {bool(caught)})")
     best_naive = dict(d_over_A0=float(grid[np.argmin(sweep_naive)] / a0), value_over_A0=float(sweep_naive.min() / a0))
     best_s = dict(d_over_A0=float(grid_s[np.argmin(sweep_s)] / a0), value_over_A0=float(sweep_s.min() / a0))
     print("dense sweep minima: naive", best_naive, "smoothed", best_s)
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(16, 4.2))
     for mu_s, rec in fig6["mu"].items():
         ax[0].semilogx(ratios, rec["rms_over_A0"], lw=1, label=f"mu = {mu_s}")
@@ -133,15 +124,11 @@ def main(out, quick):
     ax[2].set_xlabel("d / A0"), ax[2].set_ylabel("RMS / A0"), ax[2].legend(fontsize=8)
     ax[2].set_title("from starts (o): naive L-BFGS (x), smoothed Adam (*)")
     fig.tight_layout()
-    fig.savefig(out / "clearance.png", dpi=110)
-    (out / "clearance.json").write_text(json.dumps(
-        {"fig6": fig6, "horizon": horizon, "optimise": runs, "sweep_best_naive": best_naive,
-         "sweep_best_smoothed": best_s}, indent=1))
+    save_figure(fig, out, "clearance.png", dpi=110)
+    save_json(out, "clearance.json", {"fig6": fig6, "horizon": horizon, "optimise": runs,
+                                      "sweep_best_naive": best_naive, "sweep_best_smoothed": best_s})
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args()
+    a = parser(__doc__).parse_args()
     main(a.out, a.quick)

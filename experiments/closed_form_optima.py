@@ -22,16 +22,14 @@ and mu = 0.04, 0.01, 0.0025 (and 6.25e-4 unless --quick):
 Writes closed_form_optima.json and closed_form_optima.png.
 """
 
-import argparse
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 
 import jaxdamper as jd
 from jaxdamper import analytic as an
 from jaxdamper.paper.reproduce import linear_scene, slow_rates
+from _common import parser, pyplot, save_figure, save_json
 
 
 rates = slow_rates  # decay rates of the exact modes, slowest first (shared with `jaxdamper reproduce`)
@@ -54,8 +52,6 @@ def order(mus, gaps):
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     mus = [0.04, 0.01, 0.0025] + ([] if quick else [0.000625])
     cases = {"I": 0.5, "II": 1.0, "III": 3.0}
     table = []
@@ -87,11 +83,7 @@ def main(out, quick):
     print("orders of the gap in mu:", {k: round(v, 2) for k, v in orders.items()})
 
     # Fig. 3 and the joint optimisation at mu = 0.01
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     mu = 0.01
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
     fig3 = []
@@ -120,17 +112,14 @@ def main(out, quick):
     axes[3].set_xlabel("zeta1"), axes[3].set_ylabel("pre-deflection energy / E0")
     axes[3].set_title("cost of the optimal pre-deflection")
     fig.tight_layout()
-    fig.savefig(out / "closed_form_optima.png", dpi=110)
+    save_figure(fig, out, "closed_form_optima.png", dpi=110)
     print("joint optimum (zeta1 in (0, 2)):", res.optimum, res.reason)
     print("pre-deflection energy / E0 at the modal optimum:", {j["zeta1"]: round(j["stored_over_E0"], 2) for j in joint})
-    (out / "closed_form_optima.json").write_text(json.dumps(
-        {"table": table, "orders": orders, "fig3": fig3, "joint_optimum": res.optimum, "joint_reason": res.reason,
-         "pre_deflection": joint}, indent=1))
+    save_json(out, "closed_form_optima.json",
+              {"table": table, "orders": orders, "fig3": fig3, "joint_optimum": res.optimum,
+               "joint_reason": res.reason, "pre_deflection": joint})
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args()
+    a = parser(__doc__).parse_args()
     main(a.out, a.quick)

@@ -27,15 +27,13 @@ optimum at zeta1 = sqrt(mu) is given per objective: slow mode, beat amplitude, i
 energy. Writes eq21_beat_amplitude.json and prints the tables.
 """
 
-import argparse
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
 from jaxdamper import analytic
+from _common import parser, save_json
 
 RATIOS = (0.25, 0.5, 0.75, 0.9)
 MUS = (0.04, 0.01, 0.0025, 6.25e-4, 1.5625e-4)
@@ -80,8 +78,6 @@ def simplified_double_root_optimum(mu, v0=1.0):
 
 
 def main(out):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     rows, orders = [], {}
     for r in RATIOS:
         gp, gl, sp, sl = [], [], [], []
@@ -114,8 +110,7 @@ def main(out):
                          gap_simplified=abs(analytic.x20_opt_eq22(mu, 1.0) - y_s) / abs(y_s),
                          full_slow_mode=analytic.x20_cancel_slow_exact(mu, z1), full_beat=beat_optimum_exact(mu, z1),
                          full_energy_integral=analytic.x20_opt_energy_integral(mu, z1, 1.0)))
-    (out / "eq21_beat_amplitude.json").write_text(json.dumps({"rows": rows, "orders": orders, "eq22": eq22},
-                                                             indent=1))
+    save_json(out, "eq21_beat_amplitude.json", {"rows": rows, "orders": orders, "eq22": eq22})
     print("zeta1/sqrt(mu)  mu         exact beat y0*   gap with mu/2   gap without   (slow-mode y0*)")
     for row in rows:
         print(f"{row['ratio']:5.2f}  {row['mu']:10.4g}  {row['exact_beat']:14.6f}  {row['gap_printed']:13.3e}  "
@@ -130,6 +125,4 @@ def main(out):
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    main(p.parse_args().out)
+    main(parser(__doc__, quick=False).parse_args().out)

@@ -1,6 +1,6 @@
 """The forced response of an impact damper: frequency response, peak against clearance, design.
 
-    python experiments/forced_response.py [--quick]   # writes experiments/results/forced_response.{json,png}
+    python experiments/forced_response.py [--quick] [--out experiments/results]   # forced_response.{json,png}
 
 Structure: the reference SDOF (M = 1 kg, omega = 2 pi rad/s, zeta = 0.01) under F = 0.2 N.
 Damper: mu = 0.05, Kelvin-Voigt contact omega1 = 50 omega, zeta1 = 0.5.
@@ -16,21 +16,16 @@ Damper: mu = 0.05, Kelvin-Voigt contact omega1 = 50 omega, zeta1 = 0.5.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import time
-from pathlib import Path
 
 import numpy as np
 
 import jaxdamper as jd
-from jaxdamper import analytic
+from jaxdamper import analytic, plot
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
-if hasattr(jd, "configure_xla_cpu"):
-    jd.configure_xla_cpu()
+jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
-OUT = Path(__file__).parent / "results"
 W = 2 * math.pi
 F = 0.2
 MU = 0.05
@@ -55,12 +50,12 @@ def curve_dict(fr):
     return out
 
 
-def main(quick=False):
+def main(out, quick=False):
     band = (0.8 * W, 1.2 * W)
     n = 21 if quick else 41
     res = {"structure": "M = 1 kg, omega = 2 pi rad/s, zeta = 0.01, F = 0.2 N",
            "damper": "mu = 0.05, Kelvin-Voigt omega1 = 50 omega, zeta1 = 0.5", "band_over_omega": [0.8, 1.2]}
-    t0 = time.perf_counter()
+    total = Stopwatch()
     # the TMD of the same mass, H-infinity tuned for this damped primary
     f_dh, z_dh = analytic.den_hartog_tmd(MU)
     tmd = jd.minimise_peak(tmd_scene(f_dh, z_dh), {"omega1": f_dh * W, "zeta1": z_dh}, band,
@@ -70,19 +65,19 @@ def main(quick=False):
     res["tmd"] = {"f": f_t, "zeta1": z_t, "peak_over_static": tmd.value_end, "converged": tmd.converged,
                   "den_hartog_peak_over_static": tmd.value_start}
     print(f"TMD: f = {f_t:.6f}, zeta1 = {z_t:.6f}, peak {tmd.value_end:.4f} k/F "
-          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+          f"({total.seconds:.0f} s)", flush=True)
     # 1. the impact damper's frequency response at d = 0.04
     d0 = 0.04
-    t = time.perf_counter()
+    sw = Stopwatch()
     fr = jd.frequency_response(damper_scene(d0), np.linspace(*band, n), max_points=150)
-    res["frf"] = {"d": d0, "seconds": time.perf_counter() - t, **curve_dict(fr)}
+    res["frf"] = {"d": d0, "seconds": sw.seconds, **curve_dict(fr)}
     print(f"FRF at d = {d0}: {len(fr.Omega)} points, {len(fr.branch_ends)} branches, "
           f"{res['frf']['seconds']:.0f} s", flush=True)
     # 2. peak against clearance
     ds = np.linspace(0.02, 0.32, 4 if quick else 11)
     rows = []
     for d in ds:
-        t = time.perf_counter()
+        sw = Stopwatch()
         try:
             sc = damper_scene(float(d))
             frd = jd.frequency_response(sc, np.linspace(*band, n), max_points=150)
@@ -103,7 +98,7 @@ def main(quick=False):
                      "peaks": [{"Omega_over_omega": p.Omega / W, "value": p.value, "dvalue_dd": p.gradient["d"],
                                 "stable": p.steady.stable} for p in peaks],
                      "bifurcations": [{"kind": b["kind"], "Omega_over_omega": b["Omega"] / W} for b in frd.bifurcations],
-                     "seconds": time.perf_counter() - t})
+                     "seconds": sw.seconds})
         print(f"d = {d:.4f}: peak {top.value:.4f} k/F at {top.Omega / W:.4f} omega, dP/dd = {top.gradient['d']:.4g}; "
               f"stable peak {rows[-1]['stable_peak_over_static']}; gaps {rows[-1]['gaps_over_omega']} "
               f"({rows[-1]['seconds']:.0f} s)", flush=True)
@@ -112,23 +107,20 @@ def main(quick=False):
     ok = [r for r in rows if "peak_over_static" in r and not r["gaps_over_omega"]]  # a gap: the peak is undefined
     if ok and not quick:
         best = min(ok, key=lambda r: r["peak_over_static"])
-        t = time.perf_counter()
+        sw = Stopwatch()
         opt = jd.minimise_peak(damper_scene(best["d"]), {"d": best["d"]}, band, bounds={"d": (0.0, None)},
                                n=n, max_steps=8, max_points=150)
         res["optimum"] = {"d": opt.optimum["d"], "peak_over_static": opt.value_end, "start_d": best["d"],
                           "start_peak": opt.value_start, "converged": opt.converged, "reason": opt.reason,
-                          "steps": opt.steps, "seconds": time.perf_counter() - t}
+                          "steps": opt.steps, "seconds": sw.seconds}
         print(f"optimum: d = {opt.optimum['d']:.5f}, peak {opt.value_end:.4f} k/F ({opt.reason})", flush=True)
-    res["seconds"] = time.perf_counter() - t0
-    OUT.mkdir(exist_ok=True)
-    (OUT / "forced_response.json").write_text(json.dumps(res, indent=1))
-    figure(res, fr)
+    res["seconds"] = total.seconds
+    save_json(out, "forced_response.json", res)
+    figure(res, fr, out)
 
 
-def figure(res, fr):
-    from jaxdamper import plot
-
-    plt = plot._plt()
+def figure(res, fr, out):
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
     ax = axes[0]
     grid = np.linspace(0.8, 1.2, 801) * W
@@ -168,7 +160,7 @@ def figure(res, fr):
     ax.set_title("arrows: dP/dd by the implicit function theorem", fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(OUT / "forced_response.png", dpi=120)
+    save_figure(fig, out, "forced_response.png", dpi=120)
 
 
 def dataclass_scaled(fr):
@@ -181,6 +173,5 @@ def dataclass_scaled(fr):
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--quick", action="store_true")
-    main(p.parse_args().quick)
+    a = parser(__doc__).parse_args()
+    main(a.out, a.quick)

@@ -8,11 +8,8 @@ The restitution of F = K delta^n (1 + chi delta') depends only on chi*v_in (n = 
 flores_2011 = 8(1-e)/(5e), each chi*v_in) and prints the table with relative errors.
 """
 
-import argparse
-import json
-from pathlib import Path
-
 import jaxdamper as jd
+from _common import parser, save_json
 
 FORMS = {
     "hunt_crossley_1975": lambda e: 1.5 * (1 - e),
@@ -22,8 +19,6 @@ FORMS = {
 
 
 def main(out):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     rows = []
     for e in (0.95, 0.9, 0.8, 0.6, 0.4, 0.2):
         row = {"e": e, "exact": jd.chi_for_restitution(e, 1.0)}
@@ -31,10 +26,8 @@ def main(out):
         rows.append(row)
         errs = ", ".join(f"{k} {row[k]:.4f} ({(row[k] - row['exact']) / row['exact']:+.0%})" for k in FORMS)
         print(f"e = {e}: exact chi v = {row['exact']:.4f}; {errs}")
-    (out / "hunt_crossley_chi.json").write_text(json.dumps(rows, indent=1))
+    save_json(out, "hunt_crossley_chi.json", rows)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    main(p.parse_args().out)
+    main(parser(__doc__, quick=False).parse_args().out)

@@ -12,7 +12,6 @@ profiler are inflated by its own cost per event; use the benchmark for timings.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import glob
 import gzip
@@ -22,12 +21,13 @@ import tempfile
 import jax
 
 import jaxdamper as jd
+from _common import parser
 
 TUNED = jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = parser(__doc__, quick=False, out=False)  # writes nothing: no --out
     ap.add_argument("--route", choices=["exact", "hybrid"], default="exact")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--top", type=int, default=30)

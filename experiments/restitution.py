@@ -11,16 +11,14 @@ Writes restitution.json (records: beta, alpha_sim, alpha_eq27, omega_n_tau_sim, 
 alpha_unclamped_sim, alpha_unclamped_closed) and restitution.png.
 """
 
-import argparse
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 
 import jaxdamper  # noqa: F401  (x64)
 from jaxdamper import analytic
 from jaxdamper.paper.reproduce import single_impact as _single_impact
+from _common import parser, pyplot, save_figure, save_json
 
 MU = 0.05
 
@@ -30,8 +28,6 @@ def single_impact(beta, clamped):
 
 
 def main(out):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     wn = math.sqrt(1 + MU)
     rows = []
     for beta in np.concatenate([np.linspace(0.05, 0.95, 19), [1.0], np.linspace(1.1, 3.0, 20)]):
@@ -41,14 +37,10 @@ def main(out):
         rows.append(dict(beta=beta, alpha_sim=a, alpha_eq27=analytic.restitution_eq27(beta),
                          omega_n_tau_sim=wn * tau, omega_n_tau_eq26=wn * analytic.contact_duration_eq26(beta, wn),
                          alpha_unclamped_sim=au, alpha_unclamped_closed=analytic.restitution_unclamped(beta)))
-    (out / "restitution.json").write_text(json.dumps(rows, indent=1))
+    save_json(out, "restitution.json", rows)
     err_a = max(abs(r["alpha_sim"] - r["alpha_eq27"]) for r in rows)
     err_t = max(abs(r["omega_n_tau_sim"] - r["omega_n_tau_eq26"]) for r in rows)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     b = np.array([r["beta"] for r in rows])
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     ax[0].plot(b, [r["alpha_eq27"] for r in rows], "k-", label="Eq. 27")
@@ -60,11 +52,9 @@ def main(out):
     ax[1].set_xlabel(r"$\beta$"), ax[1].set_ylabel(r"$\omega_n\tau$"), ax[1].legend(), ax[1].set_title("Fig. 5")
     fig.suptitle(f"max |alpha - Eq.27| = {err_a:.1e}, max |w_n tau - Eq.26| = {err_t:.1e}")
     fig.tight_layout()
-    fig.savefig(out / "restitution.png", dpi=110)
+    save_figure(fig, out, "restitution.png", dpi=110)
     print(f"max |alpha_sim - Eq. 27| = {err_a:.2e}; max |omega_n tau_sim - Eq. 26| = {err_t:.2e}")
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    main(p.parse_args().out)
+    main(parser(__doc__, quick=False).parse_args().out)

@@ -17,17 +17,14 @@
 Writes scaling.json and scaling.png.
 """
 
-import argparse
-import json
 import statistics
-import time
-from pathlib import Path
 
 import jax
 import numpy as np
 
 import jaxdamper as jd
 from jaxdamper.paper import bench
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
@@ -37,15 +34,13 @@ def timed(fn, repeats=3):
     jax.block_until_ready(out)
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        ts.append(time.perf_counter() - t0)
+        with Stopwatch() as sw:
+            jax.block_until_ready(fn())
+        ts.append(sw.seconds)
     return out, statistics.median(ts)
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     forced = jd.io.scene_from_dict(bench.scene_dicts()["forced"])
     horizon = []
     for periods in ([5, 10, 20] if quick else [5, 10, 20, 40, 80]):
@@ -74,15 +69,11 @@ def main(out, quick):
     Tm = np.array([m["seconds"] for m in modes])
     slope_m = float(np.polyfit(np.log(2 * N[1:] - 1), np.log(Tm[1:]), 1)[0])
     print(f"beam: cost ~ (2n - 1)^{slope_m:.2f} (expected about 2 from the grid alone)")
-    (out / "scaling.json").write_text(json.dumps(
-        {"horizon": horizon, "fit_ms_fixed": 1e3 * coef[0], "fit_ms_per_switch": 1e3 * coef[1],
-         "loglog_slope_vs_switches": slope, "modes": modes, "loglog_slope_modes_vs_2n_minus_1": slope_m}, indent=1))
+    save_json(out, "scaling.json",
+              {"horizon": horizon, "fit_ms_fixed": 1e3 * coef[0], "fit_ms_per_switch": 1e3 * coef[1],
+               "loglog_slope_vs_switches": slope, "modes": modes, "loglog_slope_modes_vs_2n_minus_1": slope_m})
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     ax[0].loglog(P, 1e3 * T, "o-", label="measured")
     ax[0].loglog(P, 1e3 * (coef[0] + coef[1] * S), "k--", lw=0.8, label="c0 + c1 switches")
@@ -95,12 +86,9 @@ def main(out, quick):
     ax[1].set_xlabel("2n - 1 (n modes)"), ax[1].set_ylabel("ms per 0.05 s"), ax[1].legend(fontsize=8)
     ax[1].set_title("exact route, Table 1 beam")
     fig.tight_layout()
-    fig.savefig(out / "scaling.png", dpi=110)
+    save_figure(fig, out, "scaling.png", dpi=110)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args()
+    a = parser(__doc__).parse_args()
     main(a.out, a.quick)

@@ -7,19 +7,14 @@ for eps/d = 1e-2 ... 1e-5. Writes smooth_convergence.json (records: eps_over_d, 
 the saves, relative to max|x1|), err_rms (relative), fitted order) and prints the table.
 """
 
-import argparse
-import json
-from pathlib import Path
-
 import jax.numpy as jnp
 import numpy as np
 
 import jaxdamper as jd
+from _common import parser, save_json
 
 
 def main(out):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     scene = jd.io.reference_scene(t1=5.0)
     ts = jnp.linspace(0.0, 5.0, 501)
     ex = jd.simulate(scene, jd.Exact(), ts=ts)
@@ -33,13 +28,11 @@ def main(out):
                          err_rms=abs(float(sm.rms_x1 - ex.rms_x1)) / float(ex.rms_x1)))
     order = float(np.polyfit(np.log10([r["eps_over_d"] for r in rows[1:]]),
                              np.log10([r["err_x1"] for r in rows[1:]]), 1)[0])
-    (out / "smooth_convergence.json").write_text(json.dumps({"rows": rows, "order_x1": order}, indent=1))
+    save_json(out, "smooth_convergence.json", {"rows": rows, "order_x1": order})
     for r in rows:
         print(f"eps/d = {r['eps_over_d']:.0e}: err x1 {r['err_x1']:.2e}, err rms {r['err_rms']:.2e}")
     print(f"fitted order (eps/d <= 1e-3): {order:.2f}")
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    main(p.parse_args().out)
+    main(parser(__doc__, quick=False).parse_args().out)

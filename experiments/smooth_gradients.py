@@ -19,16 +19,12 @@ contact (what `max_eps_ratio` bounds), eps over the smallest peak penetration of
 at rtol 1e-12, which tells the model's gradient error from the solve's. Writes smooth_gradients.json and smooth_gradients.png.
 """
 
-import argparse
-import json
-import time
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import jaxdamper as jd
+from _common import Stopwatch, parser, pyplot, save_figure, save_json
 
 NAMES = ["d", "x20", "zeta1"]
 
@@ -57,8 +53,6 @@ def peak_penetrations(scene, n=200_001):
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     scenes = {"short": short_scene(), "reference": jd.io.reference_scene(t1=1.0)}
     ratios = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5) if quick else (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6)
     result = {"names": NAMES, "scenes": {}}
@@ -76,10 +70,10 @@ def main(out, quick):
             vg = jax.jit(jax.value_and_grad(jd.objective_fn(scene, "rms", route)))
             v, g = vg(p0)
             jax.block_until_ready(g)
-            t0 = time.perf_counter()
-            v, g = vg(p0)
-            jax.block_until_ready(g)
-            wall = time.perf_counter() - t0
+            with Stopwatch() as sw:
+                v, g = vg(p0)
+                jax.block_until_ready(g)
+            wall = sw.seconds
             own = jd.smooth_contact_ratios(scene, route)
             g = {k: float(x) for k, x in g.items()}
             scale = max(abs(x) for x in g_ex.values())
@@ -108,16 +102,12 @@ def main(out, quick):
             tight = None
         result["scenes"][label] = dict(tight=tight, exact_value=float(v_ex), exact_grad=g_ex, peak_penetrations=peaks.tolist(),
                                        mean_penetration=mean_pen, d=d, rows=rows)
-    (out / "smooth_gradients.json").write_text(json.dumps(result, indent=1))
-    plot(result, out / "smooth_gradients.png")
+    save_json(out, "smooth_gradients.json", result)
+    plot(result, out)
 
 
-def plot(result, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def plot(result, out):
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     for label, res in result["scenes"].items():
         rows = res["rows"]
@@ -138,12 +128,9 @@ def plot(result, path):
     axes[2].set(xlabel="eps / d", ylabel="s per value_and_grad (jitted)", title="cost")
     axes[2].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, out, "smooth_gradients.png", dpi=120)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    a = p.parse_args()
+    a = parser(__doc__).parse_args()
     main(a.out, a.quick)

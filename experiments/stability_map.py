@@ -19,11 +19,7 @@ The exact route is itself checked in every cell: its energy balance residual is 
 most 1/50 of the contact period; where the exact route raises, that solve is the reference). Writes stability_map.json and stability_map.png (one panel per method).
 """
 
-import argparse
-import json
 import math
-import time
-from pathlib import Path
 
 import diffrax
 import jax.numpy as jnp
@@ -31,6 +27,7 @@ import numpy as np
 
 import jaxdamper as jd
 from jaxdamper.paper import bench
+from _common import Stopwatch, load_json, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
 
@@ -53,8 +50,6 @@ def jd_methods():
 
 
 def main(out, quick):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     ratios = [10, 100, 1000, 10_000] if quick else [10, 30, 100, 300, 1000, 3000, 10_000]
     zetas = [0.01, 0.2, 2.0] if quick else [0.01, 0.05, 0.2, 0.5, 1.0, 2.0]
     scipy_methods = [("RK45", True), ("RK45", False), ("LSODA", False)] + ([] if quick else [("Radau", True)])
@@ -63,7 +58,7 @@ def main(out, quick):
         for z1 in zetas:
             sc = scene(ratio, z1)
             cell = {"omega1_over_omega": ratio, "zeta1": z1, "methods": {}}
-            t0 = time.perf_counter()
+            sw = Stopwatch()
             cell["exact"] = {}
             try:  # an independent check of the exact route, and the reference where it raises
                 period = 2 * math.pi / (ratio * W * math.sqrt(1.05))
@@ -78,7 +73,7 @@ def main(out, quick):
                 e0 = float(ex.energy.structural[0])
                 rms_ref, n_ref = float(ex.rms_x1), int(ex.impacts.count)
                 cell["exact"] = {"status": "ok", "rms_x1": rms_ref, "impacts": n_ref,
-                                 "seconds": time.perf_counter() - t0,
+                                 "seconds": sw.seconds,
                                  "energy_residual": float(jnp.max(jnp.abs(ex.energy.residual()))) / e0}
                 if tight is not None:
                     cell["exact"]["vs_tight_hybrid"] = abs(float(tight.rms_x1) - rms_ref) / rms_ref
@@ -94,16 +89,16 @@ def main(out, quick):
             cell["reference"] = "exact" if cell["exact"]["status"] == "ok" else "tight hybrid"
 
             def record(name, fn, counts):
-                t0 = time.perf_counter()
+                sw = Stopwatch()
                 try:
                     rms, n = fn()
                     err = abs(rms - rms_ref) / rms_ref
                     cell["methods"][name] = {"status": "wrong" if err > 100 * RTOL else "ok", "err_rms": err,
                                              "impacts": n, "count_differs": bool(counts and n != n_ref),
-                                             "seconds": time.perf_counter() - t0}
+                                             "seconds": sw.seconds}
                 except Exception as err:  # noqa: BLE001 - a failure is a result
                     cell["methods"][name] = {"status": "raised", "message": bench._message(err),
-                                             "seconds": time.perf_counter() - t0}
+                                             "seconds": sw.seconds}
 
             for name, route in jd_methods().items():
                 if route is None:
@@ -124,22 +119,20 @@ def main(out, quick):
             print(f"omega1/omega {ratio:6d} zeta1 {z1:5.2f}: exact {cell['exact']['status']} ({n_ref} impacts, "
                   f"{cell['exact'].get('message', '')[:60]}); "
                   + ", ".join(f"{k.split(' ', 1)[1]}: {v['status']}" for k, v in cell["methods"].items()))
-    (out / "stability_map.json").write_text(json.dumps({"rtol": RTOL, "cells": cells}, indent=1))
-    chart(cells, ratios, zetas, out / "stability_map.png")
+    save_json(out, "stability_map.json", {"rtol": RTOL, "cells": cells})
+    chart(cells, ratios, zetas, out)
 
 
-def chart(cells, ratios, zetas, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def chart(cells, ratios, zetas, out):
+    plt = pyplot()
+    from matplotlib.colors import ListedColormap
 
     names = ["jaxdamper exact"] + list(next(c for c in cells if c["methods"])["methods"])
     cols = 4
     rows = math.ceil(len(names) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
     colour = {"ok": 0, "raised": 1, "wrong": 2, None: 3}
-    cmap = matplotlib.colors.ListedColormap(["#7fc97f", "#fdc086", "#e7298a", "#cccccc"])
+    cmap = ListedColormap(["#7fc97f", "#fdc086", "#e7298a", "#cccccc"])
     for ax, name in zip(axes.ravel(), names):
         grid = np.zeros((len(zetas), len(ratios)))
         for c in cells:
@@ -166,19 +159,15 @@ def chart(cells, ratios, zetas, path):
     fig.suptitle(f"green ok, orange raised (with a message), pink wrong (silent), grey no reference; rtol {RTOL:g}; "
                  "text: relative error in RMS(x1) (exact: against the tight hybrid solve)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, out, "stability_map.png", dpi=110)
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser()
-    p.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--plot-only", action="store_true", help="redraw the chart from stability_map.json")
-    a = p.parse_args()
+    a = parser(__doc__, plot_only=True).parse_args()
     if a.plot_only:
-        cells = json.loads((Path(a.out) / "stability_map.json").read_text())["cells"]
+        cells = load_json(a.out, "stability_map.json")["cells"]
         ratios = sorted({c["omega1_over_omega"] for c in cells})
         zetas = sorted({c["zeta1"] for c in cells})
-        chart(cells, ratios, zetas, Path(a.out) / "stability_map.png")
+        chart(cells, ratios, zetas, a.out)
     else:
         main(a.out, a.quick)
