@@ -39,6 +39,7 @@ from ._scene import (  # noqa: E402
     BeamInitial as BeamInitial,
     CantileverBeam as CantileverBeam,
     AbstractForcing as AbstractForcing,
+    AbstractStructure as AbstractStructure,
     Harmonic as Harmonic,
     ImpactDamper as ImpactDamper,
     InitialState as InitialState,

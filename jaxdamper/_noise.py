@@ -46,7 +46,7 @@ import numpy as np
 
 from ._contact import Restitution
 from ._routes.hybrid import Hybrid
-from ._scene import InitialState, SampledForce, Scene, WhiteNoise
+from ._scene import SDOF, InitialState, SampledForce, Scene, WhiteNoise
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,8 +99,8 @@ class _Plan:
 
 def _plan(scene, members, horizon, burn_in, dt, window) -> _Plan:
     st = scene.structure
-    if scene.is_beam:
-        raise NotImplementedError("h2_estimate handles an SDOF structure; a beam is not offered.")
+    if not isinstance(st, SDOF):
+        raise NotImplementedError(f"h2_estimate handles an SDOF structure; this scene's is {st.label}.")
     if not isinstance(scene.forcing, WhiteNoise):
         raise ValueError(
             "Argument `scene` must have a WhiteNoise forcing (scene file: forcing kind "

@@ -27,7 +27,7 @@ import numpy as np
 from ._model import FREE, H, U, V1, W, linear_model
 from ._routes.base import AbstractRoute
 from ._routes.exact import Exact
-from ._scene import Harmonic, Scene
+from ._scene import SDOF, Harmonic, Scene
 from ._simulate import _checked
 
 
@@ -118,8 +118,8 @@ class _Problem:
     def make(cls, scene: Scene, route=None, subharmonic: int = 1, samples: int = 64):
         if not isinstance(scene, Scene):
             raise TypeError(f"Argument `scene` must be a Scene, but is {type(scene).__name__}.")
-        if scene.is_beam:
-            raise NotImplementedError("Steady states are computed for SDOF structures; this scene is a beam.")
+        if not isinstance(scene.structure, SDOF):
+            raise NotImplementedError(f"Steady states are computed for SDOF structures; this scene's is {scene.structure.label}.")
         if not isinstance(scene.forcing, Harmonic):
             raise ValueError(
                 "A steady state needs harmonic forcing: the scene's `forcing` must be "

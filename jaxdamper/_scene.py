@@ -10,6 +10,7 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Callable
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -19,7 +20,37 @@ from ._contact import AbstractContactLaw, KelvinVoigt
 from ._validate import as_float, check
 
 
-class SDOF(eqx.Module):
+class AbstractStructure(eqx.Module):
+    """What the damper is attached to.
+
+    A structure states what the rest of the package asks of it, so that no caller branches on
+    its type:
+    - `parameters`: its range-checked float fields (ranges in `_validate.RANGES`; `simulate`
+      checks them again under jit); `kind`: its scene-file name; `label`: how messages name it.
+    - `companions()`: the damper and initial-state classes that go with it.
+    - `resolve(damper, forcing)`: the structure completed for a scene (a beam's `modes="auto"`).
+    - `check_scene(scene)`: constraints between it, the damper and the initial state.
+
+    Each structure's regime matrices are built in `jaxdamper._model` (`linear_model`, keyed by
+    the structure's type); the hybrid and smooth routes handle `SDOF` only.
+    """
+
+    parameters: ClassVar[tuple[str, ...]] = ()
+    kind: ClassVar[str] = ""
+    label: ClassVar[str] = ""
+
+    @abc.abstractmethod
+    def companions(self) -> tuple[type, type]:
+        """(the damper class, the initial-state class) a scene on this structure takes."""
+
+    def resolve(self, damper, forcing) -> "AbstractStructure":
+        return self
+
+    def check_scene(self, scene) -> None:
+        return None
+
+
+class SDOF(AbstractStructure):
     r"""Single-degree-of-freedom structure $M\ddot x_1 + c\dot x_1 + kx_1 = F(t) + F_c$.
 
     **Arguments:**
@@ -27,6 +58,10 @@ class SDOF(eqx.Module):
     - `omega`: natural frequency $\sqrt{k/M}$ in rad/s, > 0.
     - `zeta`: damping ratio $c/(2M\omega)$, in [0, 1).
     """
+
+    parameters: ClassVar[tuple[str, ...]] = ("M", "omega", "zeta")
+    kind: ClassVar[str] = "sdof"
+    label: ClassVar[str] = "an SDOF structure"
 
     M: jnp.ndarray
     omega: jnp.ndarray
@@ -36,6 +71,9 @@ class SDOF(eqx.Module):
         self.M = as_float("M", M)
         self.omega = as_float("omega", omega)
         self.zeta = as_float("zeta", zeta)
+
+    def companions(self):
+        return ImpactDamper, InitialState
 
     def __check_init__(self):
         check("M", self.M)
@@ -64,6 +102,8 @@ class ImpactDamper(eqx.Module):
     - `d`: clearance in m, >= 0 (`d = 0` is the linear tuned system of Eqs. 5-6).
     - `contact`: an `AbstractContactLaw`, by default the paper's `KelvinVoigt`.
     """
+
+    parameters: ClassVar[tuple[str, ...]] = ("mu", "d")
 
     mu: jnp.ndarray
     d: jnp.ndarray
@@ -310,7 +350,7 @@ class InitialState(eqx.Module):
         return jnp.stack([self.x1, self.v1, self.x2, self.v2])
 
 
-class CantileverBeam(eqx.Module):
+class CantileverBeam(AbstractStructure):
     r"""Uniform Euler-Bernoulli cantilever, clamped at $x = 0$ and free at $x = l$ (Section 4),
     reduced to its first `modes` bending modes by the assumed-mode method (Eqs. 32-33; the mode
     shapes and their stable form are in `jaxdamper._beam`).
@@ -326,6 +366,10 @@ class CantileverBeam(eqx.Module):
       `hub`: hub radius $a$ of Eq. 29 in m. The centrifugal stiffening is then a constant modal
       stiffness matrix (`_beam.rotation_stiffness`).
     """
+
+    parameters: ClassVar[tuple[str, ...]] = ("l", "rho", "E", "S", "I")
+    kind: ClassVar[str] = "cantilever"
+    label: ClassVar[str] = "a cantilever beam"
 
     l: jnp.ndarray
     rho: jnp.ndarray
@@ -355,6 +399,25 @@ class CantileverBeam(eqx.Module):
 
         pd = _concrete(self.phi_dot)
         self.rotating = pd is None or pd != 0.0  # a traced rate keeps the term
+
+    def companions(self):
+        return BeamDamper, BeamInitial
+
+    def resolve(self, damper, forcing):
+        if self.modes == "auto" and isinstance(damper, BeamDamper):
+            return self.with_modes(_auto_modes(self, damper, forcing))
+        return self
+
+    def check_scene(self, scene):
+        from ._validate import _concrete
+
+        lv, x0 = _concrete(self.l), _concrete(scene.damper.x0)
+        if lv is not None and x0 is not None and not float(x0) <= float(lv):
+            raise ValueError(f"Argument `x0` must be in [0, l] = [0, {float(lv)}] m, but is {float(x0)}.")
+        at = scene.initial.at
+        if at is not None and lv is not None and _concrete(at) is not None and not float(at) <= float(lv):
+            raise ValueError(f"Argument `at` (impulse position) must be in [0, l] = [0, {float(lv)}] m, "
+                             f"but is {float(at)}.")
 
     def __check_init__(self):
         for name in ("l", "rho", "E", "S", "I"):
@@ -415,6 +478,8 @@ class BeamDamper(eqx.Module):
     builds it from Table 1's constants). The walls sit at $y = \pm d/2$ with
     $y = V - W(x_0)$ (the paper's Cases I-II put them at $W - V = 0$ and $\Delta$: the same
     clearance, shifted by $d/2$)."""
+
+    parameters: ClassVar[tuple[str, ...]] = ("m", "x0", "d")
 
     m: jnp.ndarray
     x0: jnp.ndarray
@@ -496,7 +561,7 @@ class Scene(eqx.Module):
         ... )
     """
 
-    structure: SDOF | CantileverBeam
+    structure: AbstractStructure
     damper: ImpactDamper | BeamDamper
     initial: InitialState | BeamInitial
     t1: jnp.ndarray
@@ -504,8 +569,8 @@ class Scene(eqx.Module):
 
     def __init__(self, structure, damper, initial, t1, forcing=None):
         self.forcing = NoForcing() if forcing is None else forcing
-        if isinstance(structure, CantileverBeam) and structure.modes == "auto" and isinstance(damper, BeamDamper):
-            structure = structure.with_modes(_auto_modes(structure, damper, self.forcing))
+        if isinstance(structure, AbstractStructure):
+            structure = structure.resolve(damper, self.forcing)
         self.structure = structure
         self.damper = damper
         self.initial = initial
@@ -513,37 +578,21 @@ class Scene(eqx.Module):
 
     @property
     def is_beam(self) -> bool:
+        """Whether the structure is a `CantileverBeam` (a convenience for users; the package asks
+        the structure itself, `AbstractStructure`)."""
         return isinstance(self.structure, CantileverBeam)
 
     def __check_init__(self):
         check("t1", self.t1)
-        if isinstance(self.structure, CantileverBeam):
-            for arg, cls in (("damper", BeamDamper), ("initial", BeamInitial)):
-                if not isinstance(getattr(self, arg), cls):
-                    raise TypeError(f"On a CantileverBeam, argument `{arg}` must be a {cls.__name__}, "
-                                    f"but is {type(getattr(self, arg)).__name__}.")
-            from ._validate import _concrete
-
-            lv, x0 = _concrete(self.structure.l), _concrete(self.damper.x0)
-            if lv is not None and x0 is not None and not float(x0) <= float(lv):
-                raise ValueError(f"Argument `x0` must be in [0, l] = [0, {float(lv)}] m, but is {float(x0)}.")
-            at = self.initial.at
-            if at is not None and lv is not None and _concrete(at) is not None and not float(at) <= float(lv):
-                raise ValueError(f"Argument `at` (impulse position) must be in [0, l] = [0, {float(lv)}] m, "
-                                 f"but is {float(at)}.")
-        else:
-            if not isinstance(self.structure, SDOF):
-                raise TypeError(
-                    f"Argument `structure` must be an SDOF or a CantileverBeam, but is {type(self.structure).__name__}."
-                )
-            if not isinstance(self.damper, ImpactDamper):
-                raise TypeError(
-                    f"Argument `damper` must be an ImpactDamper, but is {type(self.damper).__name__}."
-                )
-            if not isinstance(self.initial, InitialState):
-                raise TypeError(
-                    f"Argument `initial` must be an InitialState, but is {type(self.initial).__name__}."
-                )
+        if not isinstance(self.structure, AbstractStructure):
+            raise TypeError(
+                f"Argument `structure` must be an SDOF or a CantileverBeam, but is {type(self.structure).__name__}."
+            )
+        for arg, cls in zip(("damper", "initial"), self.structure.companions()):
+            if not isinstance(getattr(self, arg), cls):
+                raise TypeError(f"Argument `{arg}` on {self.structure.label} must be of type {cls.__name__}, "
+                                f"but is {type(getattr(self, arg)).__name__}.")
+        self.structure.check_scene(self)
         if not isinstance(self.forcing, AbstractForcing):
             raise TypeError(
                 "Argument `forcing` must be NoForcing, Harmonic or TimeFunction, "

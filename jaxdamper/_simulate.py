@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from ._routes.base import AbstractRoute
 from ._routes.exact import Exact
-from ._scene import Scene, WhiteNoise
+from ._scene import SDOF, Scene, WhiteNoise
 from ._contact import unclamped
 from ._validate import traced
 
@@ -25,12 +25,8 @@ def default_route(scene: Scene) -> AbstractRoute:
 def _checked(scene: Scene) -> Scene:
     """Repeat the construction-time range checks (`_validate.RANGES`) for values that were traced
     under jit."""
-    if scene.is_beam:
-        checks = [(lambda s, k=k: getattr(s.structure, k), k) for k in ("l", "rho", "E", "S", "I")]
-        checks += [(lambda s, k=k: getattr(s.damper, k), k) for k in ("m", "x0", "d")]
-    else:
-        checks = [(lambda s, k=k: getattr(s.structure, k), k) for k in ("M", "omega", "zeta")]
-        checks += [(lambda s, k=k: getattr(s.damper, k), k) for k in ("mu", "d")]
+    checks = [(lambda s, k=k: getattr(s.structure, k), k) for k in scene.structure.parameters]
+    checks += [(lambda s, k=k: getattr(s.damper, k), k) for k in scene.damper.parameters]
     checks.append((lambda s: s.t1, "t1"))
     inner = unclamped(scene.damper.contact)
     for name in ("omega1", "zeta1", "alpha", "K", "chi"):
@@ -82,7 +78,7 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
         )
     reason = route.supports(scene)
     if reason is not None:
-        raise NotImplementedError(reason + ("" if scene.is_beam else "; use route=Hybrid(...)."))
+        raise NotImplementedError(reason + ("; use route=Hybrid(...)." if isinstance(scene.structure, SDOF) else ""))
     route = route.prepare(scene)  # outside jit, where the scene's values are concrete
     if ts is None:
         if int(n_save) < 2:

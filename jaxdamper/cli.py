@@ -55,8 +55,8 @@ def _forced_scene(path):
     if not isinstance(scene.forcing, jd.Harmonic):
         raise ValueError(f"{path}: forcing: a steady state needs a harmonic forcing block "
                          '({"kind": "harmonic", "F": ..., "Omega": ..., "phase": ...}), but the scene has none')
-    if scene.is_beam:
-        raise ValueError(f"{path}: structure.kind: steady states are computed for sdof structures, not cantilever")
+    if not isinstance(scene.structure, jd.SDOF):
+        raise ValueError(f"{path}: structure.kind: steady states are computed for sdof structures, not {scene.structure.kind}")
     return scene
 
 
@@ -96,8 +96,8 @@ def cmd_h2(args):
     import jaxdamper as jd
 
     scene = jd.io.load_scene(args.scene)
-    if scene.is_beam:
-        raise ValueError(f"{args.scene}: structure.kind: h2 is computed for sdof structures, not cantilever")
+    if not isinstance(scene.structure, jd.SDOF):
+        raise ValueError(f"{args.scene}: structure.kind: h2 is computed for sdof structures, not {scene.structure.kind}")
     from ._design import _is_linear_limit
 
     if _is_linear_limit(scene):
@@ -175,7 +175,7 @@ def cmd_modes(args):
     import jaxdamper as jd
 
     scene = jd.io.load_scene(args.scene)
-    if not scene.is_beam:
+    if not isinstance(scene.structure, jd.CantileverBeam):
         raise ValueError(f"{args.scene}: `modes` needs a cantilever scene (structure.kind = \"cantilever\")")
     beam = scene.structure
     n = beam.n_modes if args.n is None else args.n

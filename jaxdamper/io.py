@@ -36,7 +36,7 @@ import sys
 from pathlib import Path
 
 from ._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution, unclamped
-from ._scene import SDOF, Harmonic, ImpactDamper, InitialState, NoForcing, Scene, WhiteNoise
+from ._scene import SDOF, CantileverBeam, Harmonic, ImpactDamper, InitialState, NoForcing, Scene, WhiteNoise
 from ._validate import RANGES
 
 
@@ -357,7 +357,7 @@ def scene_to_dict(scene: Scene) -> dict:
         c = {"law": "hunt-crossley", "K": float(inner.K), "chi": float(inner.chi), "n": inner.n, "clamped": clamped}
     else:
         c = {"law": "restitution", "alpha": float(inner.alpha)}
-    if scene.is_beam:
+    if isinstance(scene.structure, CantileverBeam):
         b, dm, ini = scene.structure, scene.damper, scene.initial
         zeta = b.zeta.tolist()
         out = {

@@ -28,10 +28,16 @@ from .base import (  # noqa: F401
 )
 from .beam import beam_linear_model, beam_modal, effective_sdof, mode_layout  # noqa: F401
 from .sdof import sdof_linear_model
+from .._scene import SDOF, CantileverBeam
+
+#: each structure type's model builder
+BUILDERS = {SDOF: sdof_linear_model, CantileverBeam: beam_linear_model}
 
 
 def linear_model(scene) -> LinearModel:
-    """Assemble the regime matrices and switching functions of a piecewise-linear scene."""
-    if scene.is_beam:
-        return beam_linear_model(scene)
-    return sdof_linear_model(scene)
+    """Assemble the regime matrices and switching functions of a piecewise-linear scene (the
+    builder of its structure's type, `BUILDERS`)."""
+    build = BUILDERS.get(type(scene.structure))
+    if build is None:
+        raise NotImplementedError(f"No model is built for a {type(scene.structure).__name__} structure.")
+    return build(scene)

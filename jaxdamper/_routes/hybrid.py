@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from .._scene import SDOF
 from .._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution, unclamped
 from .._model import FREE, LEFT, RIGHT, restitution_matrix
 from .._trajectory import EnergyAccount, Trajectory
@@ -362,8 +363,9 @@ class Hybrid(AbstractRoute):
         return 0.1 * 2 * jnp.pi / (inner.omega1 * jnp.sqrt(1.0 + scene.damper.mu))
 
     def supports(self, scene):
-        if scene.is_beam:
-            return "the hybrid route handles SDOF structures; a beam runs on the exact route (Kelvin-Voigt or restitution contact)"
+        if not isinstance(scene.structure, SDOF):
+            return (f"the hybrid route handles SDOF structures; {scene.structure.label} runs on the exact route "
+                    "(Kelvin-Voigt or restitution contact)")
         d = scene.damper.d
         if not isinstance(d, jax.core.Tracer) and float(d) == 0.0:
             return ("the hybrid route needs a clearance d > 0 (at d = 0 the two walls coincide and its "

@@ -48,6 +48,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._scene import SDOF
 from .._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution
 from .._trajectory import EnergyAccount, Impacts, Trajectory
 from .base import AbstractRoute
@@ -125,8 +126,8 @@ class Smooth(AbstractRoute):
                 f"Argument `max_grad_eps_ratio` must be > 0 or None, but is {self.max_grad_eps_ratio}.")
 
     def supports(self, scene):
-        if scene.is_beam:
-            return "the smooth route handles SDOF structures; a beam runs on the exact route"
+        if not isinstance(scene.structure, SDOF):
+            return f"the smooth route handles SDOF structures; {scene.structure.label} runs on the exact route"
         if isinstance(scene.damper.contact, Restitution):
             return "the smooth route needs a contact force; the restitution rule has none (use Exact)"
         return None

@@ -309,7 +309,7 @@ def run(out, quick=False, log=print, size=None):
     for sname, scene in scenes(quick).items():
         if only is not None and sname not in only:
             continue
-        beam = scene.is_beam
+        beam = isinstance(scene.structure, jd.CantileverBeam)
         exact_fn = jd_timed(scene, jd_route("exact", None, None, scene), "rms_tip")
         if sname == "reference":
             exact_ref = exact_fn  # compiled once; the target is timed again in alternation
