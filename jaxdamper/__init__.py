@@ -50,6 +50,7 @@ from ._scene import (  # noqa: E402
     WhiteNoise as WhiteNoise,
 )
 from ._simulate import simulate as simulate  # noqa: E402
+from ._results import RESULTS as RESULTS  # noqa: E402
 from ._trajectory import (  # noqa: E402
     EnergyAccount as EnergyAccount,
     Impacts as Impacts,

@@ -12,7 +12,7 @@ def _e0(traj: Trajectory):
     """The initial structural energy, refused with a message where it is zero (0/0 otherwise)."""
     e0 = traj.energy.structural[0]
     return eqx.error_if(
-        e0, ~(e0 > 0),
+        e0, ~(e0 > 0) & ~jnp.isnan(e0),  # NaN is a failed solve's (throw=False): it propagates
         "energy metrics are normalised by the initial structural energy E0, which is 0 here (the "
         "structure starts at rest: a forced scene, or v1 = x1 = 0): use the rms objective, or start the "
         "structure moving",

@@ -105,7 +105,7 @@ def late_energy(scene, route=None):
 OBJECTIVES = {**_TRAJECTORY_OBJECTIVES, "slow-mode": None, "h2": None, "frf-peak": None}
 
 
-def objective_fn(scene, objective="rms", route=None):
+def objective_fn(scene, objective="rms", route=None, *, throw=None):
     """`f(params: dict) -> scalar`: the objective of the scene with the named parameters set.
 
     `objective` is a name in `OBJECTIVES` (rms, energy-integral, final-energy over [0, t1];
@@ -136,8 +136,13 @@ def objective_fn(scene, objective="rms", route=None):
     metric = OBJECTIVES[objective] if isinstance(objective, str) else objective
 
     def f(params):
-        return metric(simulate(set_params(scene, params), route, n_save=2))
+        return metric(simulate(set_params(scene, params), route, n_save=2, throw=throw))
 
+    def with_status(params):
+        traj = simulate(set_params(scene, params), route, n_save=2, throw=False)
+        return metric(traj), traj.result
+
+    f.with_status = with_status  # (value, Trajectory.result), never raising: what jd.sweep(throw=False) uses
     return f
 
 

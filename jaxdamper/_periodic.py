@@ -165,13 +165,13 @@ class _Problem:
                 return fn(self.route, self.scene, jnp.asarray(z, dtype=jnp.float64),
                           jnp.asarray(Omega, dtype=jnp.float64), self.k, frac)
             except Exception as err:  # noqa: BLE001 - the route's traced checks raise at run time
-                if "max_events" in str(err) and isinstance(self.route, Exact) and self.route.max_events < 4096:
+                if "max_events" in str(err) and isinstance(self.route, Exact) and self.route.events < 4096:
                     # more switches per period than the buffer holds: grow it and retry
-                    self.route = dataclasses.replace(self.route, max_events=2 * self.route.max_events)
+                    self.route = dataclasses.replace(self.route, max_events=2 * self.route.events)
                     continue
                 if "max_events" in str(err):
                     raise PeriodicOrbitError(
-                        f"More than {self.route.max_events} switches in one period at Omega = "
+                        f"More than {self.route.events} switches in one period at Omega = "
                         f"{float(Omega):.6g}: a chattering sequence (the impact mass settles on a "
                         "wall). Use a Kelvin-Voigt contact for this scene, or change the guess."
                     ) from err

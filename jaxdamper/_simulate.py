@@ -3,14 +3,23 @@
 from __future__ import annotations
 
 
+import dataclasses
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
+
+from ._results import RESULTS
 
 from ._routes.base import AbstractRoute
 from ._routes.exact import Exact
 from ._scene import SDOF, Scene, WhiteNoise
 from ._contact import unclamped
 from ._validate import traced
+
+
+_MAX_EVENTS = 65536  # the largest buffer simulate grows an Exact(max_events=None) route to
 
 
 def default_route(scene: Scene) -> AbstractRoute:
@@ -42,7 +51,7 @@ def _run(route, scene, ts):
     return route.run(_checked(scene), ts)
 
 
-def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_save: int = 1001):
+def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_save: int = 1001, throw=None):
     """Simulate a scene over [0, t1].
 
     **Arguments:**
@@ -53,6 +62,10 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
     - `ts`: save times (increasing, within [0, t1]); by default `n_save` evenly spaced times
       from 0 to t1 inclusive.
     - `n_save`: number of save times when `ts` is not given, >= 2.
+    - `throw`: whether a failed solve raises (True) or returns a trajectory whose `result` names
+      the failure and whose values are NaN (False); None (default) keeps the route's own
+      `throw` (True unless set). An `Exact` route whose `max_events` is None is grown and rerun
+      here when a trajectory needs more switches (outside jit, where the failure is known).
 
     **Returns:** a `Trajectory`.
 
@@ -79,6 +92,8 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
     reason = route.supports(scene)
     if reason is not None:
         raise NotImplementedError(reason + ("; use route=Hybrid(...)." if isinstance(scene.structure, SDOF) else ""))
+    if throw is not None:
+        route = dataclasses.replace(route, throw=bool(throw))
     route = route.prepare(scene)  # outside jit, where the scene's values are concrete
     if ts is None:
         if int(n_save) < 2:
@@ -88,4 +103,22 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
         ts = jnp.asarray(ts, dtype=jnp.float64)
         if ts.ndim != 1 or ts.shape[0] < 1:
             raise ValueError(f"Argument `ts` must be a 1-d array of save times, but has shape {ts.shape}.")
-    return _run(route, scene, ts)
+    traced_scene = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene))
+    if not (isinstance(route, Exact) and route.max_events is None) or traced_scene:
+        return _run(route, scene, ts)  # under jit the failure is not known here: one size
+    # the event buffer sizes itself: grow it fourfold on overflow and rerun
+    size = route.events
+    while True:
+        sized = dataclasses.replace(route, max_events=size)
+        try:
+            traj = _run(sized, scene, ts)
+        except eqx.EquinoxRuntimeError as err:
+            if "more than max_events=" in str(err) and size < _MAX_EVENTS:
+                size = min(4 * size, _MAX_EVENTS)
+                continue
+            raise
+        if (not route.throw and np.ndim(traj.result._value) == 0
+                and bool(traj.result == RESULTS.max_events_reached) and size < _MAX_EVENTS):
+            size = min(4 * size, _MAX_EVENTS)
+            continue
+        return traj

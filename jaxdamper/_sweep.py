@@ -9,6 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from ._results import status_strings
+
 try:  # jax >= 0.7
     from jax import shard_map as _jax_shard_map
 
@@ -27,19 +29,24 @@ def _compiled(fn, grad, devices):
     trace and compile again every time (a 1000-clearance sweep: 12 s a call instead of 5)."""
     mesh = Mesh(np.asarray(devices), ("batch",))
     spec = PartitionSpec("batch")
-    inner = jax.value_and_grad(fn) if grad else fn
+    inner = jax.value_and_grad(fn, has_aux=isinstance(fn, _StatusFn)) if grad else fn
     # shard_map, not a sharded jit of the vmap: each device runs its own vmap, its while
     # loops (the exact route's event search) to its own end, with no collective per iteration
     local = _shard_map(jax.vmap(inner), mesh=mesh, in_specs=(spec,), out_specs=spec)
     return jax.jit(local, out_shardings=NamedSharding(mesh, spec))
 
 
-def sweep(fn, params: dict, *, grad: bool = False, devices=None):
+def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = True):
     """Evaluate `fn` (a function of a dict of scalars, e.g. from `objective_fn`) over a batch:
     `params` maps names to 1-d arrays of equal length. The batch is split over `devices`
     (default `jax.devices()`: every device of every process once `jax.distributed` is
     initialised) by a one-axis `Mesh`, padded to a multiple of the device count, and evaluated
     as one jitted vmap; with `grad=True` it returns `(values, gradients)`.
+
+    With `throw=False` (for an `fn` from `objective_fn`, which carries `fn.with_status`) a member
+    whose solve fails does not abort the batch: its value (and gradient) is NaN, and the call
+    returns `(out, status)` with `out` as above and `status` one string per member, "ok" for
+    success, else the failure's message (`jaxdamper.RESULTS`).
 
     The same call runs on one CPU, on several GPUs, or on several hosts: only the mesh grows
     (on CPU, `XLA_FLAGS=--xla_force_host_platform_device_count=N` splits the cores into N
@@ -56,6 +63,36 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None):
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], pad)])), sharding)
              for name, a in arrays.items()}
-    out = _compiled(fn, grad, tuple(devices))(batch)
-    sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
-    return jax.tree_util.tree_map(lambda x: x[:n], out)
+    if throw:
+        out = _compiled(fn, grad, tuple(devices))(batch)
+        sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
+        return jax.tree_util.tree_map(lambda x: x[:n], out)
+    status_fn = getattr(fn, "with_status", None)
+    if status_fn is None:
+        raise ValueError("Argument `throw=False` needs an `fn` from jd.objective_fn (which carries "
+                         "`fn.with_status`), to know each member's status.")
+    out = _compiled(_StatusFn(status_fn), grad, tuple(devices))(batch)
+    sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding
+    out = jax.tree_util.tree_map(lambda x: x[:n], out)
+    if grad:
+        (value, result), gradient = out
+        return (value, gradient), status_strings(result)
+    value, result = out
+    return value, status_strings(result)
+
+
+class _StatusFn:
+    """`fn.with_status` as a hashable callable for `_compiled`'s cache, with the status as
+    auxiliary output under `grad=True` (value_and_grad's `has_aux`)."""
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __hash__(self):
+        return hash(self.fn)
+
+    def __eq__(self, other):
+        return isinstance(other, _StatusFn) and other.fn is self.fn
+
+    def __call__(self, params):
+        return self.fn(params)

@@ -6,6 +6,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ._results import RESULTS
+
 
 class EnergyAccount(eqx.Module):
     r"""Energy terms at the save times (each an array shaped like `Trajectory.ts`), in J.
@@ -88,7 +90,7 @@ def safe_sqrt(x):
     """sqrt with value and gradient 0 at 0 (jnp.sqrt's gradient is inf there, and inf * 0 makes
     the gradient of an RMS of a structure at rest NaN)."""
     pos = x > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), jnp.where(jnp.isnan(x), jnp.nan, 0.0))
 
 
 class Trajectory(eqx.Module):
@@ -100,6 +102,9 @@ class Trajectory(eqx.Module):
     `rms_x1` and `energy_integral` are exact integrals over [0, t1] on the exact route (and
     quadratures of the ODE on the others), not sample averages. `int_energy_ts` is the running
     integral of the structural energy, $\int_0^t E\,dt$, at the save times.
+
+    `result` is the trajectory's status (`jaxdamper.RESULTS`; `RESULTS.successful` unless the
+    route failed, in which case, with `throw=False`, every value but `ts` is NaN).
     """
 
     ts: jnp.ndarray
@@ -116,6 +121,7 @@ class Trajectory(eqx.Module):
     int_energy_ts: jnp.ndarray
     x_tip: jnp.ndarray | None = None
     int_tip_sq: jnp.ndarray | None = None
+    result: RESULTS = eqx.field(default_factory=lambda: RESULTS.successful)
 
     @property
     def y(self):

@@ -72,6 +72,7 @@ from .._model import (
     linear_model,
     mechanical_energy,
 )
+from .._results import RESULTS, record
 from .._scene import Harmonic, NoForcing
 from .._trajectory import EnergyAccount, Impacts, Trajectory
 from .base import AbstractRoute
@@ -188,6 +189,9 @@ def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
 
 
 _CHUNK = 8  # replay events per chunk; chunks past the last event are skipped
+
+
+_DEFAULT_EVENTS = 256
 
 
 def _buffer_size(max_events):
@@ -365,7 +369,11 @@ class Exact(AbstractRoute):
       the RMS of 191 clearances moved by more than 1e-9 relative between blocks 32 and 8, at
       most 2.8e-4, where the rattling is chaotic; the gradient at the reference, 4e-8).
     - `max_events`: size of the event buffer, a static bound on the number of switches in
-      [0, t1] (each contact is two). Exceeding it raises an error that says so.
+      [0, t1] (each contact is two). None (the default) compiles 256 and lets `simulate` grow it
+      (fourfold, up to 65536) when a trajectory needs more; a number fixes it, and exceeding it
+      raises an error that says so (or, with `throw=False`, sets `RESULTS.max_events_reached`).
+    - `throw`: whether a failed solve raises (default) or returns its status in
+      `Trajectory.result` with NaN values (`simulate(..., throw=...)` sets it).
     - `graze_margin`: interior minima whose Hermite estimate lies within
       `graze_margin * dt^2 * |l''|` of zero are resolved exactly (default 1e-2, about 100x the
       cubic interpolation error at n_grid = 32).
@@ -377,17 +385,26 @@ class Exact(AbstractRoute):
 
     n_grid: int = eqx.field(static=True, default=32)
     block: int = eqx.field(static=True, default=8)
-    max_events: int = eqx.field(static=True, default=256)
+    max_events: int | None = eqx.field(static=True, default=None)
     graze_margin: float = eqx.field(static=True, default=1e-2)
     linear: bool = eqx.field(static=True, default=False)
+    throw: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
         if self.n_grid < 8:
             raise ValueError(f"Argument `n_grid` must be >= 8, but is {self.n_grid}.")
         if self.block < 1:
             raise ValueError(f"Argument `block` must be >= 1, but is {self.block}.")
-        if self.max_events < 1:
-            raise ValueError(f"Argument `max_events` must be >= 1, but is {self.max_events}.")
+        if self.max_events is not None and (isinstance(self.max_events, bool) or not isinstance(self.max_events, int)
+                                            or self.max_events < 1):
+            raise ValueError(f"Argument `max_events` must be None (sized by simulate) or an integer >= 1, but is "
+                             f"{self.max_events!r}.")
+
+    @property
+    def events(self) -> int:
+        """The event buffer this route compiles with: `max_events`, or 256 where it is None (then
+        `simulate` grows it on overflow)."""
+        return _DEFAULT_EVENTS if self.max_events is None else self.max_events
 
     def prepare(self, scene):
         """`linear=True` where the scene is exactly the linear system of Eqs. 5-6 (`is_linear`:
@@ -409,7 +426,7 @@ class Exact(AbstractRoute):
     # ------------------------------------------------------------------ search
     def _search(self, model: LinearModel, scene, t1):
         K = self.block
-        E = _buffer_size(self.max_events)
+        E = _buffer_size(self.events)
         dts = _grid_steps(model, scene, self.n_grid)
         ks = jnp.arange(K + 1, dtype=jnp.float64)
         P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
@@ -550,7 +567,7 @@ class Exact(AbstractRoute):
 
         def ev_cond(c):
             i, t, z, r, done, *_ = c
-            return (~done) & (i < self.max_events)
+            return (~done) & (i < self.events)
 
         def ev_body(c):
             i, t, z, r, done, T, Gd, Pc, Zs = c
@@ -609,7 +626,7 @@ class Exact(AbstractRoute):
             t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
             # d = 0 with the unclamped law: both contact regimes are the same linear system
             # (Eqs. 5-6), so the whole horizon is one matrix exponential and there is no switch
-            E = _buffer_size(self.max_events)
+            E = _buffer_size(self.events)
             r0, n_ev, overflow = jnp.asarray(RIGHT), jnp.asarray(0), jnp.asarray(False)
             T = jnp.full((E,), jnp.inf)
             Gd = Pc = jnp.zeros((E,), dtype=jnp.int64)
@@ -619,22 +636,21 @@ class Exact(AbstractRoute):
             # only at its outputs, spares jax.grad a linearisation (and jacfwd a tangent-carrying
             # while loop) of an event search whose derivatives are all discarded
             r0, T, Gd, Pc, Zs, n_ev, overflow = self._search(*_no_tangents((model, scene, t1)))
-        t1 = eqx.error_if(
-            t1,
-            overflow,
-            f"Exact route: more than max_events={self.max_events} switching events in [0, t1]. "
+        result = RESULTS.successful
+        t1, result = record(
+            self.throw, t1, result, overflow, RESULTS.max_events_reached,
+            f"Exact route: more than max_events={self.events} switching events in [0, t1]. "
             "Pass Exact(max_events=...) larger, or shorten t1. (An inelastic restitution rule "
             "with the impact mass resting on a wall chatters without end: use a "
             "Kelvin-Voigt contact for that scene.)",
         )
         if model.restitution:
-            t1 = eqx.error_if(
-                t1,
-                r0 != FREE,
+            t1, result = record(
+                self.throw, t1, result, r0 != FREE, RESULTS.initial_penetration,
                 "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall "
                 "restitution rule cannot start from.",
             )
-        E = _buffer_size(self.max_events)  # a multiple of _CHUNK; entries past max_events stay empty
+        E = _buffer_size(self.events)  # a multiple of _CHUNK; entries past max_events stay empty
         valid = jnp.arange(E) < n_ev
 
         dts = _grid_steps(model, scene, self.n_grid)
@@ -752,9 +768,8 @@ class Exact(AbstractRoute):
 
         Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), tau_s, valid))
         Iseg = jnp.where(valid[:, None], Iseg, 0.0)
-        t1 = eqx.error_if(
-            t1,
-            ~jnp.all(consistent),
+        t1, result = record(
+            self.throw, t1, result, ~jnp.all(consistent), RESULTS.ill_conditioned,
             "Exact route: the impact sequence is ill-conditioned at this horizon (a switching "
             "time could not be reproduced from its state to round-off). The response here "
             "depends on the parameters more finely than float64 resolves: shorten t1, or average "
@@ -783,9 +798,8 @@ class Exact(AbstractRoute):
             return z, _integrals_dict(ints), ok
 
         zs, part, reach_ts = jax.vmap(at)(ts, j)
-        t1 = eqx.error_if(
-            t1,
-            ~(reach & jnp.all(reach_ts)),
+        t1, result = record(
+            self.throw, t1, result, ~(reach & jnp.all(reach_ts)), RESULTS.replay_reach,
             f"Exact route: a segment without switches is longer than the replay's tables reach "
             f"({_K_REPLAY}^{_LEVELS} steps of 1/{_N_GRID_REPLAY} of the fastest period); shorten t1.",
         )
@@ -803,7 +817,7 @@ class Exact(AbstractRoute):
         )
         total = jax.tree_util.tree_map(jnp.sum, quad)
         impacts = impacts_from_events(model.restitution, te, zm, zp, rfrom, rto, valid, r0, z0, model.c_v1)
-        return Trajectory(
+        return self.finish(Trajectory(
             ts=ts,
             x1=zs @ model.c_x1,
             v1=zs @ model.c_v1,
@@ -818,7 +832,7 @@ class Exact(AbstractRoute):
             int_energy_ts=cum["energy"],
             x_tip=zs @ model.c_tip,
             int_tip_sq=total["tipsq"],
-        )
+        ), result)
 
 
 def is_linear(scene) -> bool:

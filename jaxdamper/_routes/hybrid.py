@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from .._results import RESULTS, record
 from .._scene import SDOF
 from .._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution, unclamped
 from .._model import FREE, LEFT, RIGHT, restitution_matrix
@@ -339,6 +340,7 @@ class Hybrid(AbstractRoute):
     root_rtol: float = 1e-12
     root_atol: float = 1e-14
     dtmax: float | str | None = "auto"
+    throw: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
         for name in ("rtol", "atol"):
@@ -367,9 +369,11 @@ class Hybrid(AbstractRoute):
             return (f"the hybrid route handles SDOF structures; {scene.structure.label} runs on the exact route "
                     "(Kelvin-Voigt or restitution contact)")
         d = scene.damper.d
-        if not isinstance(d, jax.core.Tracer) and float(d) == 0.0:
-            return ("the hybrid route needs a clearance d > 0 (at d = 0 the two walls coincide and its "
-                    "event logic does not apply); the linear limit runs on the exact route")
+        if isinstance(scene.damper.contact, KelvinVoigt) and not isinstance(d, jax.core.Tracer) and float(d) == 0.0:
+            # both walls at y = 0 with the linear law: a switch at every zero of y, and from y = 0
+            # with equal velocities the mass was left coasting (measured: x1 0.0037 against 6e-6)
+            return ("the hybrid route needs a clearance d > 0 with the Kelvin-Voigt law (at d = 0 it is "
+                    "the linear limit, one linear system, which the exact route solves)")
         return None
 
     def run(self, scene, ts):
@@ -386,9 +390,12 @@ class Hybrid(AbstractRoute):
         r0 = jnp.where((phr > 0) | ((phr == 0) & (dphr > 0)), RIGHT,
                        jnp.where((phl > 0) | ((phl == 0) & (dphl > 0)), LEFT, FREE))
         if restitution:
-            t1 = eqx.error_if(t1, r0 != FREE, "The initial state penetrates a wall (|x2 - x1| > d/2), "
-                              "which the rigid-wall restitution rule cannot start from.")
+            t1, result = record(self.throw, t1, RESULTS.successful, r0 != FREE, RESULTS.initial_penetration,
+                                "The initial state penetrates a wall (|x2 - x1| > d/2), "
+                                "which the rigid-wall restitution rule cannot start from.")
             r0 = jnp.asarray(FREE)
+        else:
+            result = RESULTS.successful
         if restitution:
             reset = restitution_matrix(scene.damper.mu, law.alpha, y0.shape[0])
         target = jnp.array([[RIGHT, LEFT], [FREE, FREE], [FREE, FREE]])
@@ -471,14 +478,14 @@ class Hybrid(AbstractRoute):
         init = (jnp.zeros(()), y0, r0, jnp.asarray(False))
         (t_last, y_last, r_last, done), out = jax.lax.scan(step, init, None, length=self.max_segments)
         any_failed = jnp.any(out["failed"])
-        t1 = eqx.error_if(
-            t1, any_failed,
+        t1, result = record(
+            self.throw, t1, result, any_failed, RESULTS.segment_failed,
             "Hybrid route: a segment solve failed (step limit or divergence). Raise "
             "Hybrid(max_steps=...), loosen rtol/atol, or use an implicit solver such as "
             "diffrax.Kvaerno5() for a stiff contact.",
         )
-        t1 = eqx.error_if(
-            t1, ~done,
+        t1, result = record(
+            self.throw, t1, result, ~done, RESULTS.max_segments_reached,
             f"Hybrid route: more than max_segments={self.max_segments} segments in [0, t1]. Pass "
             "Hybrid(max_segments=...) larger or shorten t1 (an inelastic restitution rule with "
             "the mass resting on a wall chatters without end).",
@@ -496,9 +503,9 @@ class Hybrid(AbstractRoute):
             restitution, out["t"], out["ym"], out["yp"], out["rfrom"], out["rto"], valid, r0, y0
         )
         int_x1, int_e = y_last[7], y_last[8]
-        return Trajectory(
+        return self.finish(Trajectory(
             ts=ts, x1=Y[:, 0], v1=Y[:, 1], x2=Y[:, 2], v2=Y[:, 3], impacts=impacts, energy=energy,
             int_x1_sq=int_x1, int_energy=int_e, t1=t1, n_events=jnp.sum(valid), int_energy_ts=Y[:, 8],
-        )
+        ), result)
 
 

@@ -48,6 +48,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._results import RESULTS, record
 from .._scene import SDOF
 from .._contact import Clamped, HuntCrossley, KelvinVoigt, Restitution
 from .._trajectory import EnergyAccount, Impacts, Trajectory
@@ -81,7 +82,7 @@ def smooth_contact_ratios(scene, route: "Smooth"):
     what `max_grad_eps_ratio` bounds) and `steps` (accepted steps of the solve)."""
     route = dataclasses.replace(route, max_eps_ratio=None, max_grad_eps_ratio=None)
     ts = jnp.stack([jnp.zeros(()), jnp.asarray(scene.t1)])
-    sol, _, _, mean_ratio, grad_ratio = eqx.filter_jit(route._solve)(scene, ts)
+    sol, _, _, _, mean_ratio, grad_ratio = eqx.filter_jit(route._solve)(scene, ts)
     return {"mean_ratio": mean_ratio, "grad_ratio": grad_ratio, "steps": sol.stats["num_accepted_steps"]}
 
 
@@ -115,6 +116,7 @@ class Smooth(AbstractRoute):
     max_steps: int = eqx.field(static=True, default=200_000)
     max_eps_ratio: float | None = eqx.field(static=True, default=0.05)
     max_grad_eps_ratio: float | None = eqx.field(static=True, default=_DEFAULT_GRAD_RATIO)
+    throw: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
         if not isinstance(self.eps, jax.core.Tracer) and not float(self.eps) > 0:
@@ -133,7 +135,7 @@ class Smooth(AbstractRoute):
         return None
 
     def run(self, scene, ts):
-        sol, y_end, t1, mean_ratio, grad_ratio = self._solve(scene, ts)
+        sol, y_end, t1, result, _, grad_ratio = self._solve(scene, ts)
         Y = sol.ys[:-1]
         if self.max_grad_eps_ratio is not None:
             # values pass untouched; a derivative (jvp, hence grad) of anything the solve
@@ -149,11 +151,11 @@ class Smooth(AbstractRoute):
         energy = EnergyAccount(e_s, 0.5 * m * Y[:, 3] ** 2, pe, Y[:, 4], Y[:, 5], Y[:, 6])
         nan = jnp.full(1, jnp.nan)
         impacts = Impacts(nan, nan, jnp.zeros(1, int), nan, nan, jnp.zeros(1, bool))
-        return Trajectory(
+        return self.finish(Trajectory(
             ts=ts, x1=Y[:, 0], v1=Y[:, 1], x2=Y[:, 2], v2=Y[:, 3], impacts=impacts, energy=energy,
             int_x1_sq=y_end[7], int_energy=y_end[8], t1=t1, n_events=jnp.zeros((), int),
             int_energy_ts=Y[:, 8],
-        )
+        ), result)
 
     def _wall(self, scene):
         law = scene.damper.contact
@@ -221,8 +223,8 @@ class Smooth(AbstractRoute):
             stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol),
             max_steps=self.max_steps, throw=False,
         )
-        t1 = eqx.error_if(
-            scene.t1, sol.result != diffrax.RESULTS.successful,
+        t1, result = record(
+            self.throw, scene.t1, RESULTS.successful, sol.result != diffrax.RESULTS.successful, RESULTS.solve_failed,
             f"Smooth route: the solve failed (step limit max_steps={self.max_steps} or divergence). "
             "Raise Smooth(max_steps=...), widen eps, or use the exact or hybrid route.",
         )
@@ -235,11 +237,11 @@ class Smooth(AbstractRoute):
         mean_ratio = jnp.where(touched, eps / jnp.where(mean_pen > 0, mean_pen, jnp.inf), 0.0)
         grad_ratio = jnp.where(touched, (0.5 * y_end[11]) ** (1.0 / _Q), 0.0)
         if self.max_eps_ratio is not None:
-            t1 = eqx.error_if(
-                t1, mean_ratio > self.max_eps_ratio,
+            t1, result = record(
+                self.throw, t1, result, mean_ratio > self.max_eps_ratio, RESULTS.eps_too_wide,
                 f"Smooth route: eps is too wide for this contact: it exceeds {self.max_eps_ratio} of the mean "
                 "penetration during contact (the model error grows like (eps/penetration)^2; a stiff contact "
                 "penetrates little). Lower eps below a twentieth of the penetration, use the exact or hybrid route, or pass "
                 "Smooth(max_eps_ratio=None) to accept the model error.",
             )
-        return sol, y_end, t1, jax.lax.stop_gradient(mean_ratio), jax.lax.stop_gradient(grad_ratio)
+        return sol, y_end, t1, result, jax.lax.stop_gradient(mean_ratio), jax.lax.stop_gradient(grad_ratio)

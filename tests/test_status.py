@@ -1,0 +1,77 @@
+"""Per-trajectory status: `Trajectory.result`, `throw=` on `simulate`, `objective_fn` and
+`jd.sweep`, and the exact route's event buffer sizing itself.
+
+The scene is the reference scene over 5 s, whose clearances 0.02, 0.06 and 0.10 m need 99, 46 and
+38 switches and the others 18 to 32: with `Exact(max_events=36)` the first three fail, the rest
+do not. A member's value does not depend on the buffer's size (the same events, the same
+arithmetic), so the members that succeed match the self-sized route to round-off (1e-12
+relative, bound; measured 0).
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+import jaxdamper as jd
+
+DS = np.linspace(0.02, 0.3, 8)
+FAILS = np.array([True, True, True, False, False, False, False, False])
+_REF = jd.io.reference_scene()
+SCENE = jd.Scene(_REF.structure, _REF.damper, _REF.initial, 5.0)
+SMALL = jd.Exact(max_events=36)
+
+
+def test_sweep_with_failing_members_returns_their_status():
+    f = jd.objective_fn(SCENE, "rms", SMALL, throw=False)
+    vals, status = jd.sweep(f, {"d": DS}, throw=False)
+    vals = np.asarray(vals)
+    assert [s != "ok" for s in status] == FAILS.tolist()
+    assert all("max_events" in s for s, bad in zip(status, FAILS) if bad)
+    assert np.all(np.isnan(vals[FAILS])) and np.all(np.isfinite(vals[~FAILS]))
+    ref_f = jd.objective_fn(SCENE, "rms")
+    ref = np.array([float(ref_f({"d": d})) for d in DS])
+    np.testing.assert_allclose(vals[~FAILS], ref[~FAILS], rtol=1e-12, atol=0)
+    # gradients: the same statuses, NaN where failed, the reverse-mode gradient elsewhere
+    (v, g), status_g = jd.sweep(f, {"d": DS}, grad=True, throw=False)
+    assert status_g == status
+    g = np.asarray(g["d"])
+    assert np.all(np.isnan(g[FAILS])) and np.all(np.isfinite(g[~FAILS]))
+    d_ok = float(DS[~FAILS][0])
+    g_ref = jax.grad(ref_f)({"d": d_ok})["d"]
+    np.testing.assert_allclose(g[~FAILS][0], float(g_ref), rtol=1e-9)
+    # the default still aborts the batch, naming the setting
+    with pytest.raises(Exception, match="more than max_events=36 switching events"):
+        jd.sweep(jd.objective_fn(SCENE, "rms", SMALL), {"d": DS})
+    with pytest.raises(ValueError, match="needs an `fn` from jd.objective_fn"):
+        jd.sweep(lambda p: p["d"], {"d": DS}, throw=False)
+
+
+def test_simulate_status_and_throw():
+    bad = jd.set_params(SCENE, {"d": 0.02})
+    tr = jd.simulate(bad, SMALL, n_save=3, throw=False)
+    assert tr.result == jd.RESULTS.max_events_reached
+    assert np.all(np.isnan(np.asarray(tr.x1))) and np.isnan(float(tr.rms_x1))
+    np.testing.assert_array_equal(np.asarray(tr.ts), np.linspace(0.0, 5.0, 3))
+    with pytest.raises(Exception, match="more than max_events=36"):
+        jd.simulate(bad, SMALL, n_save=3)
+    ok = jd.simulate(SCENE, n_save=3)
+    assert ok.result == jd.RESULTS.successful
+    hy = jd.simulate(bad, jd.Hybrid(max_segments=16), n_save=3, throw=False)
+    assert hy.result == jd.RESULTS.max_segments_reached and np.isnan(float(hy.rms_x1))
+
+
+def test_exact_route_sizes_its_event_buffer():
+    """`Exact()` leaves `max_events` to `simulate`: a 20 s scene with d = 0.02 m needs more than
+    the 256 it compiles first, and the buffer grows to 1024 instead of raising; the result is
+    the fixed 1024-event route's, bit for bit. A fixed `max_events` is kept and raises."""
+    scene = jd.set_params(_REF, {"d": 0.02})
+    tr = jd.simulate(scene, n_save=3)
+    assert int(tr.n_events) > 256
+    fixed = jd.simulate(scene, jd.Exact(max_events=1024), n_save=3)
+    assert float(tr.rms_x1) == float(fixed.rms_x1) and int(tr.n_events) == int(fixed.n_events)
+    with pytest.raises(Exception, match="more than max_events=256"):
+        jd.simulate(scene, jd.Exact(max_events=256), n_save=3)
+    with pytest.raises(ValueError, match="`max_events` must be None"):
+        jd.Exact(max_events=0)
