@@ -36,7 +36,8 @@ def _compiled(fn, grad, devices):
     return jax.jit(local, out_shardings=NamedSharding(mesh, spec))
 
 
-def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = True):
+def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = True, chunk: int | None = None,
+          progress: bool = False):
     """Evaluate `fn` (a function of a dict of scalars, e.g. from `objective_fn`) over a batch:
     `params` maps names to 1-d arrays of equal length. The batch is split over `devices`
     (default `jax.devices()`: every device of every process once `jax.distributed` is
@@ -48,6 +49,10 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
     returns `(out, status)` with `out` as above and `status` one string per member, "ok" for
     success, else the failure's message (`jaxdamper.RESULTS`).
 
+    `chunk`: evaluate at most this many members at a time (every chunk padded to the same size,
+    so one compilation), which bounds memory for a large sweep; `progress` draws a progress bar
+    over the chunks on stderr.
+
     The same call runs on one CPU, on several GPUs, or on several hosts: only the mesh grows
     (on CPU, `XLA_FLAGS=--xla_force_host_platform_device_count=N` splits the cores into N
     devices)."""
@@ -56,24 +61,43 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
     if len(n) != 1:
         raise ValueError(f"Every swept parameter needs the same number of values, but they have {sorted(n)}.")
     (n,) = n
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ValueError(f"Argument `chunk` must be None or an integer >= 1, but is {chunk!r}.")
     devices = jax.devices() if devices is None else list(devices)
+    if not throw:
+        status_fn = getattr(fn, "with_status", None)
+        if status_fn is None:
+            raise ValueError("Argument `throw=False` needs an `fn` from jd.objective_fn (which carries "
+                             "`fn.with_status`), to know each member's status.")
+        fn = _StatusFn(status_fn)
     mesh = Mesh(np.asarray(devices), ("batch",))
     k = len(devices)
-    pad = (-n) % k
+    size = n if chunk is None else min(chunk, n)
+    size += (-size) % k  # every chunk a multiple of the device count
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], pad)])), sharding)
-             for name, a in arrays.items()}
-    if throw:
-        out = _compiled(fn, grad, tuple(devices))(batch)
+    compiled = _compiled(fn, grad, tuple(devices))
+    starts = range(0, n, size)
+    bar = None
+    if progress and len(starts) > 1:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n, desc="sweep", unit="member", leave=False)
+    parts = []
+    for s0 in starts:
+        piece = {name: a[s0:s0 + size] for name, a in arrays.items()}
+        m = next(iter(piece.values())).shape[0]
+        batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], size - m)])), sharding)
+                 for name, a in piece.items()}
+        out = compiled(batch)
         sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
-        return jax.tree_util.tree_map(lambda x: x[:n], out)
-    status_fn = getattr(fn, "with_status", None)
-    if status_fn is None:
-        raise ValueError("Argument `throw=False` needs an `fn` from jd.objective_fn (which carries "
-                         "`fn.with_status`), to know each member's status.")
-    out = _compiled(_StatusFn(status_fn), grad, tuple(devices))(batch)
-    sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding
-    out = jax.tree_util.tree_map(lambda x: x[:n], out)
+        parts.append(jax.tree_util.tree_map(lambda x, m=m: np.asarray(x[:m]) if chunk is not None else x[:m], out))
+        if bar is not None:
+            bar.update(m)
+    if bar is not None:
+        bar.close()
+    out = parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
+    if throw:
+        return out
     if grad:
         (value, result), gradient = out
         return (value, gradient), status_strings(result)

@@ -249,6 +249,70 @@ def cmd_sensitivity(args):
     return 0
 
 
+def _vary(text):
+    """`d=LO:HI:N[,zeta1=LO:HI:N]`: {name: grid} in order."""
+    import numpy as np
+
+    from ._optimise import PARAMETERS
+
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        name, _, rng = item.partition("=")
+        name = name.strip()
+        if name not in PARAMETERS:
+            raise ValueError(f"--vary: unknown parameter {name or '(none)'}; known: {', '.join(PARAMETERS)}")
+        parts = rng.split(":")
+        try:
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if len(parts) != 3:
+                raise ValueError
+        except (ValueError, IndexError):
+            raise ValueError(f"--vary: each item must be name=LO:HI:N (e.g. d=0.02:0.3:100), not {item!r}") from None
+        if not (np.isfinite(lo) and np.isfinite(hi)) or n < 1:
+            raise ValueError(f"--vary: {name} needs finite LO, HI and N >= 1, but is {rng!r}")
+        out[name] = np.linspace(lo, hi, n)
+    if not 1 <= len(out) <= 2:
+        raise ValueError("--vary: give one or two parameters, e.g. d=0.02:0.3:100,zeta1=0.05:0.5:20")
+    return out
+
+
+def cmd_sweep(args):
+    """The metric (and its gradient) over a grid of one or two parameters, per-member status."""
+    import numpy as np
+
+    import jaxdamper as jd
+
+    from . import _optimise as O
+
+    scene = jd.io.load_scene(args.scene)
+    grids = _vary(args.vary)
+    names = list(grids)
+    if args.metric not in O._TRAJECTORY_OBJECTIVES:
+        raise ValueError(f"--metric: must be one of {', '.join(O._TRAJECTORY_OBJECTIVES)}, but is {args.metric}")
+    route = _routes(args.method, scene, args.eps, args.rtol, args.atol)
+    if args.max_events is not None:
+        route = jd.Exact(max_events=args.max_events)
+    mesh = np.meshgrid(*grids.values(), indexing="ij")
+    params = {k: m.reshape(-1) for k, m in zip(names, mesh)}
+    fn = O.objective_fn(scene, args.metric, route, throw=False)
+    show = not (args.json or args.quiet)
+    res, status = jd.sweep(fn, params, grad=args.grad, throw=False, chunk=args.chunk, progress=show)
+    value, grad = res if args.grad else (res, None)
+    clean = lambda a: [None if not np.isfinite(x) else float(x) for x in np.asarray(a)]  # noqa: E731
+    out = {**{k: v.tolist() for k, v in params.items()}, args.metric: clean(value), "status": status}
+    if grad is not None:
+        out["gradient"] = {k: clean(grad[k]) for k in names}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    from . import plot
+
+    folder = _emit(args, out, "sweep", lambda path: plot.sweep_figure(out, names, args.metric, path))
+    bad = sum(s != "ok" for s in status)
+    print(f"{len(status)} members, {bad} failed; figure in {folder}/")
+    return 0
+
+
 def _parse_bounds(text):
     bounds = {}
     for item in filter(None, (t.strip() for t in (text or "").split(","))):
@@ -393,6 +457,21 @@ def build_parser():
     fq.add_argument("--quiet", action="store_true", help="no progress bar")
     fq.add_argument("--out", default="jaxdamper-out", help="folder for the figure (without --json)")
     fq.set_defaults(func=cmd_frf)
+    sw = sub.add_parser("sweep", help="a metric over a grid of one or two parameters, with per-member status")
+    sw.add_argument("scene", help="scene file (JSON)")
+    sw.add_argument("--vary", required=True, metavar="NAME=LO:HI:N[,NAME=LO:HI:N]", help="the grid")
+    sw.add_argument("--metric", default="rms", help="rms | rms-tip | energy-integral | final-energy")
+    sw.add_argument("--grad", action="store_true", help="also the gradient with respect to the varied parameters")
+    sw.add_argument("--method", choices=["exact", "hybrid", "smooth"], default=None, help="route (default: the cheapest exact one)")
+    sw.add_argument("--max-events", type=int, default=None, help="the exact route's event buffer (default 256)")
+    sw.add_argument("--rtol", type=float, default=1e-8, help="hybrid/smooth relative tolerance")
+    sw.add_argument("--atol", type=float, default=1e-10, help="hybrid/smooth absolute tolerance")
+    sw.add_argument("--eps", type=float, default=None, help="smooth route width in m")
+    sw.add_argument("--chunk", type=int, default=1024, help="members evaluated at a time (bounds memory)")
+    sw.add_argument("--json", action="store_true", help="print one JSON object instead of drawing")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--out", default="jaxdamper-out", help="folder for the figure (without --json)")
+    sw.set_defaults(func=cmd_sweep)
     o = sub.add_parser("optimise", help="gradient-based optimisation of scene parameters (optax)")
     o.add_argument("scene", help="scene file (JSON)")
     o.add_argument("--params", required=True, help="comma-separated names, e.g. zeta1,x20,d")

@@ -222,3 +222,35 @@ def frf_figure(fr, scene=None, path=None, ax=None, label="impact damper", normal
             fig.savefig(path, dpi=120)
             plt.close(fig)
     return fig
+
+
+def sweep_figure(out: dict, names, metric: str, path=None):
+    """The result of `jaxdamper sweep` (its JSON object): the metric against one varied parameter
+    (failed members left out and marked), or a map over two (failed members blank)."""
+    plt = _plt()
+    value = np.asarray(out[metric], dtype=float)
+    failed = np.array([s != "ok" for s in out["status"]])
+    if len(names) == 1:
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        x = np.asarray(out[names[0]])
+        ax.plot(x[~failed], value[~failed], "-", lw=1.2)
+        if failed.any():
+            ax.plot(x[failed], np.full(failed.sum(), np.nanmin(value) if np.isfinite(value).any() else 0.0), "rx",
+                    label=f"{failed.sum()} failed (see status)")
+            ax.legend(fontsize=8)
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(metric)
+    else:
+        a, b = (np.unique(np.asarray(out[k])) for k in names)
+        grid = np.where(failed, np.nan, value).reshape(a.size, b.size)
+        fig, ax = plt.subplots(figsize=(6.4, 4.8))
+        mesh = ax.pcolormesh(b, a, grid, shading="nearest")
+        fig.colorbar(mesh, ax=ax, label=metric)
+        ax.set_xlabel(names[1])
+        ax.set_ylabel(names[0])
+    ax.set_title(f"{metric} over {len(value)} members", fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

@@ -75,3 +75,34 @@ def test_exact_route_sizes_its_event_buffer():
         jd.simulate(scene, jd.Exact(max_events=256), n_save=3)
     with pytest.raises(ValueError, match="`max_events` must be None"):
         jd.Exact(max_events=0)
+
+
+def test_cli_sweep(tmp_path, capsys):
+    """`jaxdamper sweep`: one array per varied parameter (C order for two), one named after the
+    metric, `gradient` with --grad, `status` per member ("ok" or the failure), null for NaN;
+    without --json the figure and the same object in sweep.json. Bad --vary is one line."""
+    import json
+
+    from jaxdamper import cli
+
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(jd.io.scene_to_dict(SCENE)))
+    assert cli.main(["sweep", str(path), "--vary", "d=0.02:0.3:8", "--max-events", "36", "--grad", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"d", "rms", "status", "gradient"}
+    np.testing.assert_allclose(out["d"], DS, rtol=1e-15)
+    assert [s != "ok" for s in out["status"]] == FAILS.tolist()
+    assert [v is None for v in out["rms"]] == FAILS.tolist()
+    assert [v is None for v in out["gradient"]["d"]] == FAILS.tolist()
+    ref = jd.objective_fn(SCENE, "rms")
+    assert out["rms"][-1] == pytest.approx(float(ref({"d": DS[-1]})), rel=1e-12)
+    assert cli.main(["sweep", str(path), "--vary", "d=0.1:0.3:3,zeta1=0.1:0.2:2", "--out", str(tmp_path),
+                     "--quiet"]) == 0
+    saved = json.loads((tmp_path / "sweep.json").read_text())
+    assert saved["d"] == pytest.approx([0.1, 0.1, 0.2, 0.2, 0.3, 0.3])
+    assert saved["zeta1"] == pytest.approx([0.1, 0.2] * 3) and saved["status"] == ["ok"] * 6
+    assert (tmp_path / "sweep.png").stat().st_size > 0
+    capsys.readouterr()
+    assert cli.main(["sweep", str(path), "--vary", "d=0.1:0.3"]) == 2
+    err = capsys.readouterr().err
+    assert "--vary: each item must be name=LO:HI:N" in err and len(err.strip().splitlines()) == 1
