@@ -67,7 +67,7 @@ def main(out, quick):
                 cell["tight_hybrid"] = {"rms_x1": float(tight.rms_x1), "impacts": int(tight.impacts.count)}
             except Exception as err:  # noqa: BLE001
                 tight = None
-                cell["tight_hybrid"] = {"error": bench._message(err)}
+                cell["tight_hybrid"] = {"error": bench.error_message(err)}
             try:
                 ex = jd.simulate(sc, jd.Exact(max_events=256), n_save=2)
                 e0 = float(ex.energy.structural[0])
@@ -80,7 +80,7 @@ def main(out, quick):
                     if cell["exact"]["vs_tight_hybrid"] > 1e-6:
                         cell["exact"]["status"] = "wrong"
             except Exception as err:  # noqa: BLE001
-                cell["exact"] = {"status": "raised", "message": bench._message(err)}
+                cell["exact"] = {"status": "raised", "message": bench.error_message(err)}
                 if tight is None:
                     print(f"omega1/omega {ratio} zeta1 {z1}: no reference (exact and tight hybrid both raised)")
                     cells.append(cell)
@@ -97,7 +97,7 @@ def main(out, quick):
                                              "impacts": n, "count_differs": bool(counts and n != n_ref),
                                              "seconds": sw.seconds}
                 except Exception as err:  # noqa: BLE001 - a failure is a result
-                    cell["methods"][name] = {"status": "raised", "message": bench._message(err),
+                    cell["methods"][name] = {"status": "raised", "message": bench.error_message(err),
                                              "seconds": sw.seconds}
 
             for name, route in jd_methods().items():

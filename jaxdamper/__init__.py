@@ -84,7 +84,7 @@ from ._design import (  # noqa: E402
     minimise_peak as minimise_peak,
 )
 from . import _beam as beam  # noqa: E402  (mode shapes, frequency roots)
-from ._model.beam import effective_sdof as effective_sdof  # noqa: E402
+from ._model.beam import beam_modal as beam_modal, effective_sdof as effective_sdof  # noqa: E402
 from ._optimise import (  # noqa: E402
     OBJECTIVES as OBJECTIVES,
     PARAMETERS as PARAMETERS,

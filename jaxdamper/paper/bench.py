@@ -241,7 +241,7 @@ def jd_route(method, rtol, eps_rel, scene):
     return jd.Smooth(eps=eps_rel * float(scene.damper.d), solver=solver, rtol=rtol, atol=atol)
 
 
-def _message(err):
+def error_message(err):
     """The line of an error that says what went wrong (equinox errors start with stack banners)."""
     lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
     for ln in lines:
@@ -337,7 +337,7 @@ def run(out, quick=False, log=print, size=None):
                     y, t, c = time_it(jd_timed(scene, jd_route(name, rtol, None, scene)), 3)
                     rec(name, rtol, float(y[4]), y[:4], 1e3 * t, c, int(y[5]))
                 except Exception as err:  # noqa: BLE001 - a failing method is a result
-                    rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
+                    rec(name, rtol, None, None, float("nan"), None, None, error=error_message(err))
         if not beam and not isinstance(scene.damper.contact, jd.Restitution):
             for eps_rel in eps_rels:
                 for rtol in rtols[1:]:
@@ -346,7 +346,7 @@ def run(out, quick=False, log=print, size=None):
                         y, t, c = time_it(jd_timed(scene, jd_route("smooth Tsit5", rtol, eps_rel, scene)), 3)
                         rec(name, rtol, float(y[4]), y[:4], 1e3 * t, c, None)
                     except Exception as err:  # noqa: BLE001
-                        rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
+                        rec(name, rtol, None, None, float("nan"), None, None, error=error_message(err))
         t1 = float(scene.t1)
         for method in scipy_methods:
             for events in (True,) if beam else (True, False):
@@ -371,7 +371,7 @@ def run(out, quick=False, log=print, size=None):
                         rec(name, rtol, math.sqrt(y[4] / t1), y[:4], 1e3 * statistics.median(reps), 0.0, nfev)
                         slow = t > 30
                     except Exception as err:  # noqa: BLE001
-                        rec(name, rtol, None, None, float("nan"), None, None, error=_message(err))
+                        rec(name, rtol, None, None, float("nan"), None, None, error=error_message(err))
     (out / "work_precision.json").write_text(json.dumps(records, indent=1))
     targets = measure_targets(records, quick, log, tiny=size == "tiny", exact_fn=exact_ref)
     (out / "bench_targets.json").write_text(json.dumps(targets, indent=1))
