@@ -15,6 +15,10 @@ import jax.numpy as jnp
 
 
 class RESULTS(eqx.Enumeration):
+    """A trajectory's status (`Trajectory.result`): `RESULTS.successful`, or the failure with its
+    message (`RESULTS[result]`). Compare with `==`; `jd.sweep(..., throw=False)` reports each
+    member's as a string."""
+
     successful = ""
     max_events_reached = (
         "Exact route: more switching events in [0, t1] than max_events. Pass Exact(max_events=...) "
