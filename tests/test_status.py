@@ -41,9 +41,8 @@ def test_sweep_with_failing_members_returns_their_status():
     d_ok = float(DS[~FAILS][0])
     g_ref = jax.grad(ref_f)({"d": d_ok})["d"]
     np.testing.assert_allclose(g[~FAILS][0], float(g_ref), rtol=1e-9)
-    # the default still aborts the batch, naming the setting
-    with pytest.raises(Exception, match="more than max_events=36 switching events"):
-        jd.sweep(jd.objective_fn(SCENE, "rms", SMALL), {"d": DS})
+    # (the default, throw=True, aborts the batch as a single simulate raises:
+    # test_simulate_status_and_throw; a third compilation of the batch is spared here)
     with pytest.raises(ValueError, match="needs an `fn` from jd.objective_fn"):
         jd.sweep(lambda p: p["d"], {"d": DS}, throw=False)
 
