@@ -27,11 +27,11 @@ What is approximated, and by how much:
 
 **No gradient.** For fixed realisations (the same `key`) the estimate is a function of the
 parameters, but not a smooth one: a random trajectory's sensitivity grows through its impacts.
-Measured (SDOF omega = 2 pi rad/s, zeta = 0.05; mu = 0.05, d = 0.04 m, Kelvin-Voigt
-omega1 = 50 omega, zeta1 = 0.5; S0 = 1e-3; 4 members of 48 s): central differences of the estimate
-in d gave 461 at a step of 1e-4 m and -3161 at 1e-6 m, and reverse mode through the hybrid
-route 3.9e29. `h2_variance` of an impacting damper therefore refuses differentiation; a design
-scans `h2_estimate` over the parameter with a common key.
+Measured by `python experiments/h2_gradient.py` (d = 0.04 m, 4 members of 40 s): central
+differences of the estimate in d give 461 at a step of 1e-4 m and -3161 at 1e-6 m, and reverse
+mode through one member's 48 s trajectory gives -8.1e17 m^2/m against a mean square of 8.0e-5
+m^2. `h2_variance` of an impacting damper therefore refuses differentiation; a design scans
+`h2_estimate` over the parameter with a common key.
 """
 
 from __future__ import annotations

@@ -272,11 +272,11 @@ class SampledForce(AbstractForcing):
         return self.values[i] + frac * (self.values[i + 1] - self.values[i])
 
     def bound(self, t0, t1):
-        idx = jnp.arange(self.values.shape[0])
-        lo = jnp.floor(jnp.minimum(t0, t1) / self.dt)
-        hi = jnp.ceil(jnp.maximum(t0, t1) / self.dt)
+        last = self.values.shape[0] - 1
+        idx = jnp.arange(last + 1)
+        lo = jnp.clip(jnp.floor(jnp.minimum(t0, t1) / self.dt), 0, last)  # held at the ends
+        hi = jnp.clip(jnp.ceil(jnp.maximum(t0, t1) / self.dt), 0, last)
         inside = (idx >= lo) & (idx <= hi)
-        inside = inside | (idx == self.values.shape[0] - 1) & (lo >= self.values.shape[0] - 1)
         return jax.lax.stop_gradient(jnp.max(jnp.where(inside, jnp.abs(self.values), 0.0)))
 
     def knots(self):

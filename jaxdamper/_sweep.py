@@ -90,12 +90,12 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
                  for name, a in piece.items()}
         out = compiled(batch)
         sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
-        parts.append(jax.tree_util.tree_map(lambda x, m=m: np.asarray(x[:m]) if chunk is not None else x[:m], out))
+        parts.append(jax.tree_util.tree_map(lambda x, m=m: x[:m], out))
         if bar is not None:
             bar.update(m)
     if bar is not None:
         bar.close()
-    out = parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
+    out = parts[0] if len(parts) == 1 else jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *parts)
     if throw:
         return out
     if grad:

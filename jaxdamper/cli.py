@@ -261,12 +261,10 @@ def _vary(text):
         name = name.strip()
         if name not in PARAMETERS:
             raise ValueError(f"--vary: unknown parameter {name or '(none)'}; known: {', '.join(PARAMETERS)}")
-        parts = rng.split(":")
         try:
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if len(parts) != 3:
-                raise ValueError
-        except (ValueError, IndexError):
+            lo, hi, n = rng.split(":")
+            lo, hi, n = float(lo), float(hi), int(n)
+        except ValueError:
             raise ValueError(f"--vary: each item must be name=LO:HI:N (e.g. d=0.02:0.3:100), not {item!r}") from None
         if not (np.isfinite(lo) and np.isfinite(hi)) or n < 1:
             raise ValueError(f"--vary: {name} needs finite LO, HI and N >= 1, but is {rng!r}")
@@ -291,6 +289,8 @@ def cmd_sweep(args):
         raise ValueError(f"--metric: must be one of {', '.join(O._TRAJECTORY_OBJECTIVES)}, but is {args.metric}")
     route = _routes(args.method, scene, args.eps, args.rtol, args.atol)
     if args.max_events is not None:
+        if args.method not in (None, "exact"):
+            raise ValueError(f"--max-events: sizes the exact route's buffer, not the {args.method} route's")
         route = jd.Exact(max_events=args.max_events)
     mesh = np.meshgrid(*grids.values(), indexing="ij")
     params = {k: m.reshape(-1) for k, m in zip(names, mesh)}

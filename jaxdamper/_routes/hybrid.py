@@ -371,7 +371,7 @@ class Hybrid(AbstractRoute):
         d = scene.damper.d
         if isinstance(scene.damper.contact, KelvinVoigt) and not isinstance(d, jax.core.Tracer) and float(d) == 0.0:
             # both walls at y = 0 with the linear law: a switch at every zero of y, and from y = 0
-            # with equal velocities the mass was left coasting (measured: x1 0.0037 against 6e-6)
+            # with equal velocities the event logic left the mass coasting, a wrong trajectory
             return ("the hybrid route needs a clearance d > 0 with the Kelvin-Voigt law (at d = 0 it is "
                     "the linear limit, one linear system, which the exact route solves)")
         return None
