@@ -25,8 +25,8 @@ class RESULTS(eqx.Enumeration):
         "larger, or shorten t1."
     )
     ill_conditioned = (
-        "Exact route: the impact sequence is ill-conditioned at this horizon (a switching time "
-        "could not be reproduced from its state to round-off)."
+        "Exact route: the replay's propagation of a segment disagrees with the search's state at a "
+        "switch (round-off amplified by a stiff or far-from-normal regime over a long segment)."
     )
     initial_penetration = (
         "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall restitution "

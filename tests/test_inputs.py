@@ -117,20 +117,6 @@ def test_hybrid_step_limit_says_what_to_do():
         jd.simulate(jd.io.reference_scene(t1=1.0), jd.Hybrid(max_steps=4), n_save=2)
 
 
-def test_ill_conditioned_impact_sequence_raises():
-    """A stiff, overdamped, clamped contact (omega1/omega = 3000, zeta1 = 2: it releases while
-    still penetrated and touches again, over and over): no method of the stability map resolves
-    it (the tight hybrid solve fails too); the exact route cannot reproduce a switch from its
-    state and says so instead of returning a drifting trajectory. (The Table 1 contact with the
-    unclamped law, which this test used before the replay tolerance was scaled, now runs and
-    agrees with a tight solve: tests/test_stability.py.)"""
-    law = jd.Clamped(jd.KelvinVoigt(3000 * 2 * math.pi, 2.0))
-    scene = jd.Scene(jd.SDOF(1.0, 2 * math.pi, 0.01), jd.ImpactDamper(0.05, 0.5 / (2 * math.pi), law),
-                     jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=2.0)
-    with pytest.raises(Exception, match="impact sequence is ill-conditioned"):
-        jd.simulate(scene, n_save=2)
-
-
 def _run_fresh(code, env_extra=None, check=True):
     """Run `code` in a fresh interpreter without the caller's XLA settings."""
     import os

@@ -3,9 +3,11 @@ each of jaxdamper's routes either returns the right answer or raises its clear e
 
 import math
 
+import numpy as np
 import pytest
 
 import jaxdamper as jd
+from jaxdamper.paper.reference import piecewise_reference
 
 W = 2 * math.pi
 
@@ -32,12 +34,46 @@ def test_exact_route_at_a_stiff_contact_agrees_with_a_tight_solve():
     assert rel(hy, ex) < 1e-8
 
 
-def test_exact_route_raises_where_it_cannot_resolve_the_sequence():
-    """omega1/omega = 3000, zeta1 = 2 (an overdamped, stiff, clamped contact that releases while
-    penetrated): the map finds no method that resolves it at rtol 1e-6 (the tight hybrid solve
-    fails too); the exact route must say so, not return a trajectory."""
-    with pytest.raises(Exception, match="Exact route: "):
-        jd.simulate(scene(3000, 2.0, 2.0), jd.Exact(), n_save=2)
+def _radau_reference(ratio, zeta1, periods, rtol):
+    """The scene of `scene` by jaxdamper.paper.reference's independent solve, with Radau (stiff)."""
+    m, w1 = 0.05, ratio * W
+    return piecewise_reference(1.0, 2 * 0.01 * W, W**2, 1.0, 1.0, 1.0, lambda t: 0.0, periods, m, 0.5 / W,
+                               ("clamped", m * w1**2, 2 * m * zeta1 * w1), [0.0], [1.0], 0.0, 1.0, rtol=rtol,
+                               atol=1e-14, method="Radau")
+
+
+def test_exact_route_at_a_stiff_overdamped_contact_agrees_with_radau():
+    """omega1/omega = 3000, zeta1 = 2: an overdamped, stiff, clamped contact. The impact mass sticks
+    to the wall for a third of a period and leaves where the clamped force falls through zero at a
+    rate of about 1e-8 (in the guard's units), so the exit time is sensitive though the state is
+    not. The exact route refused this cell while its replay checked the switching time (the
+    guard's round-off over that rate looked like 4e-3 of a grid step); it checks the state now
+    (exact._CONSISTENT). Against Radau at rtol 1e-10 (1.8 s): the same 11 contacts, the final
+    state within 1e-7 of max|z| (measured 1.2e-9 against Radau at rtol 1e-12; the bound is
+    test_forcing's STATE_TOL), the RMS within 1e-8 (measured 2e-10)."""
+    ex = jd.simulate(scene(3000, 2.0, 2.0), jd.Exact(), n_save=2)
+    ref = _radau_reference(3000, 2.0, 2.0, 1e-10)
+    ours = np.array([float(ex.x1[-1]), float(ex.v1[-1]), float(ex.x2[-1]), float(ex.v2[-1])])
+    theirs = np.array([ref["q"][0], ref["p"][0], ref["x2"], ref["v2"]])
+    assert int(ex.impacts.count) == len(ref["starts"]) == 11
+    assert np.max(np.abs(ours - theirs)) < 1e-7 * np.max(np.abs(theirs))
+    rms = math.sqrt(ref["int_x1_sq"] / 2.0)
+    assert abs(float(ex.rms_x1) - rms) < 1e-8 * rms
+
+
+def test_replay_disagreement_is_reported(monkeypatch):
+    """The replay's check on its state at the switches (exact._CONSISTENT), made to fire by a bound
+    of zero (two propagations always differ at round-off): with throw=False the status is
+    `ill_conditioned`, its message names the check, and the values are NaN. (Raising a recorded
+    status is `record`'s, tested in test_status.py.)"""
+    from jaxdamper._routes import exact
+
+    monkeypatch.setattr(exact, "_CONSISTENT", 0.0)
+    sc = scene(10, 0.2, 0.5)
+    bad = jd.simulate(sc, jd.Exact(max_events=16), n_save=2, throw=False)
+    assert bad.result == jd.RESULTS.ill_conditioned
+    assert "disagrees with the search's state at a switch" in jd.RESULTS[bad.result]
+    assert math.isnan(float(bad.rms_x1))
 
 
 def test_hybrid_resolves_a_release_and_recontact_or_raises():

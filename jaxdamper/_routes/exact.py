@@ -78,9 +78,10 @@ from .._trajectory import EnergyAccount, Impacts, Trajectory
 from .base import AbstractRoute
 
 _TWO_PI = 2.0 * jnp.pi
-_CONSISTENT = 1e-4  # largest replay Newton correction, as a fraction of the grid step (1e-6 refused
-# stiff contacts, omega1/omega >= 3000 with zeta1 = 0.2, whose switches agree with a tight hybrid solve to
-# 6e-9: experiments/stability_map.py; a diverging replay misses by a good part of a step)
+_CONSISTENT = 1e-6  # largest disagreement of the replay's state at a switch with the search's,
+# relative to the state's size. Two exact propagations (table and grid products) differ by the
+# round-off a stiff regime amplifies over a long segment: measured on scene 1 9e-14, on the
+# stability map (clamped contacts, 2 periods) up to 7e-10 at omega1/omega = 1e4 and 1.5e-8 at 1e5
 
 
 def _grid_steps(model: LinearModel, scene, n_grid):
@@ -712,9 +713,18 @@ class Exact(AbstractRoute):
             dz = mv(A, zm)
             ell, dell = jnp.sum(a * zm), jnp.sum(a * dz)
             use = ok & (dell != 0)
-            dt = jnp.where(use, -ell / jnp.where(use, dell, 1.0), 0.0)
-            consistent = (jnp.abs(jax.lax.stop_gradient(dt)) <= _CONSISTENT * dts[r_prev]) & reach_i
-            dt = jnp.where(consistent, dt, 0.0)
+            # the Newton step's tangent only (its value is zero: the search's converged time is
+            # the value): dt/dtheta = -(dl/dtheta)/l', whatever the guard's round-off at the
+            # replay's own state. With the value in the step, a slow exit (a stuck mass whose
+            # clamped force falls through zero at l' ~ 1e-8, omega1/omega = 1e4) made the
+            # round-off of l look like a correction of 4e-3 of a grid step
+            ell_t = ell - jax.lax.stop_gradient(ell)
+            dt = jnp.where(use, -ell_t / jnp.where(use, dell, 1.0), 0.0)
+            # the check on the value: the replay's propagation (table products) reproduces the
+            # search's state (grid products) at the switch, relative to the state's size
+            zm_sg = jax.lax.stop_gradient(zm)
+            scale = jnp.maximum(jnp.max(jnp.abs(zm_search)), jnp.max(jnp.abs(jax.lax.stop_gradient(z_prev))))
+            consistent = jnp.max(jnp.abs(zm_sg - zm_search)) <= _CONSISTENT * scale
             zm = zm + dt * dz
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
             zm = jnp.where(ok, keep_value(zm_search, zm), zm)
@@ -725,7 +735,7 @@ class Exact(AbstractRoute):
                 jnp.where(ok, zp, z_prev),
                 jnp.where(ok, rn, r_prev),
             )
-            return new, (t_e, zm, zp, r_prev, rn, consistent | ~ok)
+            return new, (t_e, zm, zp, r_prev, rn, consistent | ~ok, reach_i | ~ok)
 
         z0 = model.z0
         # the scan runs over chunks of _CHUNK events, and a chunk with no event is skipped by a
@@ -748,13 +758,13 @@ class Exact(AbstractRoute):
                 t_, z_, r_ = carry
                 zz = jnp.broadcast_to(z_, (C,) + z_.shape)
                 rr = jnp.broadcast_to(r_, (C,))
-                fill = (jnp.broadcast_to(t_, (C,)), zz, zz, rr, rr, jnp.ones((C,), bool))
+                fill = (jnp.broadcast_to(t_, (C,)), zz, zz, rr, rr, jnp.ones((C,), bool), jnp.ones((C,), bool))
                 return carry, tuple(f.astype(a.dtype) for f, a in zip(fill, ys))
 
             return jax.lax.cond(xc[3][0], run_chunk, skip, carry)
 
         (t_last, z_last, r_last), ys_c = jax.lax.scan(chunk, (jnp.zeros(()), z0, r0), xs_c)
-        te, zm, zp, rfrom, rto, consistent = jax.tree_util.tree_map(
+        te, zm, zp, rfrom, rto, consistent, reach_seg = jax.tree_util.tree_map(
             lambda y: y.reshape((E,) + y.shape[2:]), ys_c)
         # the segments' integrals, after the scan, from their start states and lengths (which
         # carry the derivatives through the switches): segment j starts at event j-1 (or t = 0)
@@ -770,10 +780,10 @@ class Exact(AbstractRoute):
         Iseg = jnp.where(valid[:, None], Iseg, 0.0)
         t1, result = record(
             self.throw, t1, result, ~jnp.all(consistent), RESULTS.ill_conditioned,
-            "Exact route: the impact sequence is ill-conditioned at this horizon (a switching "
-            "time could not be reproduced from its state to round-off). The response here "
-            "depends on the parameters more finely than float64 resolves: shorten t1, or average "
-            "over an ensemble of initial conditions (jaxdamper.ensemble_objective).",
+            f"Exact route: the replay's propagation of a segment disagrees with the search's state "
+            f"at a switch by more than {_CONSISTENT:g} of the state (round-off amplified by a stiff "
+            "or far-from-normal regime over a long segment). Check the scene's parameters, or "
+            "compare with jaxdamper.Hybrid(solver=diffrax.Kvaerno5()).",
         )
         _, I_last, reach = _segment(tb, r_last, z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
@@ -799,7 +809,7 @@ class Exact(AbstractRoute):
 
         zs, part, reach_ts = jax.vmap(at)(ts, j)
         t1, result = record(
-            self.throw, t1, result, ~(reach & jnp.all(reach_ts)), RESULTS.replay_reach,
+            self.throw, t1, result, ~(reach & jnp.all(reach_ts) & jnp.all(reach_seg)), RESULTS.replay_reach,
             f"Exact route: a segment without switches is longer than the replay's tables reach "
             f"({_K_REPLAY}^{_LEVELS} steps of 1/{_N_GRID_REPLAY} of the fastest period); shorten t1.",
         )
