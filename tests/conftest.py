@@ -11,6 +11,24 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", jd.XlaCpuSettingsWarning)
     jd.configure_xla_cpu()
 
+# pytest-xdist (the `-n auto --dist loadgroup` in pyproject's addopts): a test module runs whole
+# on one worker, so that its tests share their compiled functions; the notebooks, each its own
+# kernel, run one per group. The groups go out longest first (longest-processing-time order)
+# so that two workers finish together: a full run on 2 cores measured these modules and
+# notebooks at 100 to 470 s, every other module under 120 s.
+_LONG_FIRST = ("test_notebooks.py", "test_gradients.py", "test_periodic.py", "test_singular.py",
+               "test_beam.py", "test_exact.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    def module(item):
+        return item.nodeid.split("::")[0].rsplit("/", 1)[-1]
+
+    for item in items:
+        group = item.nodeid if module(item) == "test_notebooks.py" else module(item)
+        item.add_marker(pytest.mark.xdist_group(group))
+    rank = {name: i for i, name in enumerate(_LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(module(item), len(rank)))  # stable: a module stays in order
 
 
 @pytest.fixture(scope="session")
