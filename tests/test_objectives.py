@@ -147,11 +147,11 @@ def test_cli_optimise_on_rough(tmp_path, capsys, monkeypatch, mode):
 
     calls = []
 
-    def rough(fn, params, **kw):
+    def rough(vg, params, **kw):
         calls.append(params)
         return _optimise.GradientCheck({"d": 1.0}, {"d": -3.0}, {"d": 7.0}, False, 1.4)
 
-    monkeypatch.setattr(_optimise, "check_gradient", rough)
+    monkeypatch.setattr(_optimise, "_check_gradient", rough)
     path = _scene_file(tmp_path, jd.io.reference_scene(t1=1.0), "ref1")
     rc, out, err = _run(capsys, ["optimise", path, "--params", "d", "--steps", "1", "--method", "smooth",
                                  "--rtol", "1e-10", "--atol", "1e-12", "--on-rough", mode, "--json"])
