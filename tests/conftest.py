@@ -11,13 +11,15 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", jd.XlaCpuSettingsWarning)
     jd.configure_xla_cpu()
 
-# pytest-xdist (the `-n auto --dist loadgroup` in pyproject's addopts): a test module runs whole
-# on one worker, so that its tests share their compiled functions; the notebooks, each its own
-# kernel, run one per group. The groups go out longest first (longest-processing-time order)
-# so that two workers finish together: a full run on 2 cores measured these modules and
-# notebooks at 100 to 470 s, every other module under 120 s.
-_LONG_FIRST = ("test_notebooks.py", "test_gradients.py", "test_periodic.py", "test_singular.py",
-               "test_beam.py", "test_exact.py")
+# pytest-xdist (`-n auto --dist loadgroup --no-loadscope-reorder` in pyproject's addopts): a test
+# module runs whole on one worker, so that its tests share their compiled functions; the
+# notebooks, each its own kernel, run one per group. The groups go out longest first
+# (longest-processing-time order; xdist would otherwise order them by their number of tests) so
+# that two workers finish together. Measured on a full run on 2 cores (373 tests in 1093 s, 2164
+# s of work): the modules below took 390, 230, 160, 400 (the six notebooks), 140, 130 and 110 s,
+# every other module under 95 s.
+_LONG_FIRST = ("test_gradients.py", "test_periodic.py", "test_beam.py", "test_notebooks.py", "test_exact.py",
+               "test_status.py", "test_singular.py")
 
 
 def pytest_collection_modifyitems(config, items):
