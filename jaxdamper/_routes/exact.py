@@ -20,10 +20,12 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
 2. **Replay** (differentiable, a fixed-length, branch-free `lax.scan` over `max_events`). Each
    segment is propagated from the previous switch through per-trajectory tables (`_replay_tables`:
    $e^{A k 32^l h}$ for base-32 digits $k$ of the segment's length in steps $h$, and a Taylor
-   remainder), and the switching time is corrected by one Newton step
-   $t_e \leftarrow \tilde t_e - \ell/\dot\ell$. At a converged root this step leaves the value
-   unchanged and gives exactly the implicit-function-theorem derivative
-   $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$, chained through the resets.
+   remainder), and the switching time carries one Newton step's tangent,
+   $t_e \leftarrow \tilde t_e - (\ell - \bar\ell)/\dot\ell$ with $\bar\ell$ the guard's value
+   held constant: the value stays the search's converged time, and the derivative is exactly the
+   implicit-function-theorem one, $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$,
+   chained through the resets. What the replay checks is its state at each switch against the
+   search's, to `_CONSISTENT` of the state.
    Only the state is sequential: each segment's propagator $\Phi_j$ (its table entries times
    the Taylor remainder, as one matrix) is formed before the scan, the scan carries
    $z \leftarrow R_j(\Phi_j z)$ with the time correction, and the segments' integrals are
