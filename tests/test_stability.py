@@ -49,8 +49,10 @@ def test_exact_route_at_a_stiff_overdamped_contact_agrees_with_radau():
     not. The exact route refused this cell while its replay checked the switching time (the
     guard's round-off over that rate looked like 4e-3 of a grid step); it checks the state now
     (exact._CONSISTENT). Against Radau at rtol 1e-10 (1.8 s): the same 11 contacts, the final
-    state within 1e-7 of max|z| (measured 1.2e-9 against Radau at rtol 1e-12; the bound is
-    test_forcing's STATE_TOL), the RMS within 1e-8 (measured 2e-10)."""
+    state within 1e-7 of max|z| (measured 1.1e-9, and 1.2e-9 against Radau at rtol 1e-12, so it
+    is the exact route's round-off at this stiffness; the bound is test_forcing's STATE_TOL,
+    the impact sequence's amplification of the reference's error), the RMS within 1e-8
+    (measured 1.7e-10; 50x room, as for the state)."""
     ex = jd.simulate(scene(3000, 2.0, 2.0), jd.Exact(), n_save=2)
     ref = _radau_reference(3000, 2.0, 2.0, 1e-10)
     ours = np.array([float(ex.x1[-1]), float(ex.v1[-1]), float(ex.x2[-1]), float(ex.v2[-1])])

@@ -656,8 +656,6 @@ class Exact(AbstractRoute):
         E = _buffer_size(self.events)  # a multiple of _CHUNK; entries past max_events stay empty
         valid = jnp.arange(E) < n_ev
 
-        dts = _grid_steps(model, scene, self.n_grid)
-
         def keep_value(value, x):
             """`value` as the value, the derivative of `x` as the derivative."""
             return value + (x - jax.lax.stop_gradient(x))
