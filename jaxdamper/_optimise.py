@@ -21,6 +21,7 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from ._contact import unclamped
@@ -269,21 +270,25 @@ def optimise(
                 raise RoughGradientWarning(msg)
             warnings.warn(msg, RoughGradientWarning, stacklevel=2)
 
+    # the step evaluates the objective through `vg_fn`, already compiled, by a host callback
+    # (`_compiled_objective`): the zoom line search differentiates its `value_fn` in two
+    # branches, so a traced objective compiled the route's gradient twice more inside the step
+    # (measured on scene 1's RMS over 1 period, optimise with 5 L-BFGS steps: 25 s before)
+    fn_c = _compiled_objective(vg_fn)
+
     def f_u(u):
-        return fn({n: _to_constrained(u[n], *lims[n]) for n in names})
+        return fn_c({n: _to_constrained(u[n], *lims[n]) for n in names})
 
     opt = optax.lbfgs() if optimiser is None else optimiser
     u, state = u0, opt.init(u0)
     # line-search optimisers (L-BFGS) keep the value and gradient at the accepted point in their
     # state: the step reads them there, and they are filled in from `vg_fn` where the state has
-    # none (the start). optax.value_and_grad_from_state would put a third copy of the
-    # objective's gradient (a lax.cond branch) into the compiled step, beside the line search's two
+    # none (the start)
     line_search = bool(optax.tree.get_all_with_path(state, "value"))
     _vg = jax.value_and_grad(f_u)
 
     def fill(u, state):
-        value, g = vg_fn({n: _to_constrained(u[n], *lims[n]) for n in names})
-        g_u = {n: g[n] * jax.grad(_to_constrained)(u[n], *lims[n]) for n in names}  # chain rule
+        value, g_u = jax.jit(_vg)(u)
         return optax.tree.set(state, value=value, grad=g_u)
 
     @eqx.filter_jit
@@ -336,6 +341,40 @@ def optimise(
     if not math.isfinite(end):  # (a line-search state holds the value at u, the optimum)
         end = float(vg_fn(optimum)[0])
     return OptimiseResult(optimum, start, end, len(history), converged, reason, history, chk)
+
+
+def _compiled_objective(vg_fn):
+    """`fn` as a traceable function whose value and gradient come from `vg_fn` (a compiled
+    `jax.value_and_grad(fn)`) by a host callback: reverse-mode differentiable (a custom VJP that
+    returns the gradient computed with the value), one call per evaluation, nothing of `fn`
+    compiled again where it is traced."""
+
+    def host(p):
+        # a callback runs with the default device set and hands over arrays committed to it: a
+        # tracing context and an argument sharding other than the caller's, for which `vg_fn`
+        # would compile anew; unset the one and pass host arrays for the other
+        with jax.default_device(None):
+            value, g = vg_fn(jax.tree.map(np.asarray, p))
+        return np.asarray(value, np.float64), jax.tree.map(lambda x: np.asarray(x, np.float64), g)
+
+    def call(p):
+        shapes = (jax.ShapeDtypeStruct((), jnp.float64),
+                  jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.float64), p))
+        return jax.pure_callback(host, shapes, p)
+
+    @jax.custom_vjp
+    def f(p):
+        return call(p)[0]
+
+    def fwd(p):
+        value, g = call(p)
+        return value, g
+
+    def bwd(g, ct):
+        return (jax.tree.map(lambda x: ct * x, g),)
+
+    f.defvjp(fwd, bwd)
+    return f
 
 
 # ---------------------------------------------------------------- long horizons
