@@ -26,7 +26,7 @@ import numpy as np
 
 from ._model import FREE, H, U, V1, W, linear_model
 from ._routes.base import AbstractRoute
-from ._routes.exact import Exact
+from ._routes.exact import _MAX_LEVELS, Exact
 from ._scene import SDOF, Harmonic, Scene
 from ._simulate import _checked
 
@@ -135,7 +135,9 @@ class _Problem:
         reason = route.supports(scene)
         if reason is not None:
             raise NotImplementedError(reason)
-        route = route.prepare(scene)
+        # prepared for the period, not the scene's t1: the replay's tables sized to reach 8
+        # periods (continuation to Omega/8 before they are grown, in `_call`)
+        route = route.prepare(eqx.tree_at(lambda s: s.t1, scene, 16.0 * math.pi * k / float(scene.forcing.Omega)))
         from ._routes.hybrid import Hybrid
 
         if not isinstance(route, (Exact, Hybrid)):
@@ -165,6 +167,11 @@ class _Problem:
                 return fn(self.route, self.scene, jnp.asarray(z, dtype=jnp.float64),
                           jnp.asarray(Omega, dtype=jnp.float64), self.k, frac)
             except Exception as err:  # noqa: BLE001 - the route's traced checks raise at run time
+                if ("tables reach" in str(err) and isinstance(self.route, Exact)
+                        and self.route.table_levels < _MAX_LEVELS):
+                    # a period longer than the replay's tables reach (a lower Omega): one more level
+                    self.route = dataclasses.replace(self.route, levels=self.route.table_levels + 1)
+                    continue
                 if "max_events" in str(err) and isinstance(self.route, Exact) and self.route.events < 4096:
                     # more switches per period than the buffer holds: grow it and retry
                     self.route = dataclasses.replace(self.route, max_events=2 * self.route.events)

@@ -32,7 +32,10 @@ class RESULTS(eqx.Enumeration):
         "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall restitution "
         "rule cannot start from."
     )
-    replay_reach = "Exact route: a segment without switches is longer than the replay's tables reach; shorten t1."
+    replay_reach = (
+        "Exact route: a segment without switches is longer than the replay's tables reach; pass "
+        "Exact(levels=...) larger, or shorten t1."
+    )
     segment_failed = (
         "Hybrid route: a segment solve failed (step limit or divergence). Raise Hybrid(max_steps=...), "
         "loosen rtol/atol, or use an implicit solver."

@@ -493,3 +493,21 @@ def test_routes_prepare_themselves_for_a_scene():
     assert not jd.Exact().prepare(_forced(5.0)).linear
     hyb = jd.Hybrid()
     assert hyb.prepare(_forced(5.0)) is hyb
+
+
+def test_period_map_grows_tables_that_do_not_reach_a_period(rattling):
+    """The period map's route is prepared for 8 periods (continuation to Omega/8 before its
+    tables grow). Tables too short for a segment (fixed at 1 level, 32 steps, here, where the
+    bare structure's one free-flight segment is 45 steps of 1/32 of a forcing period) get one
+    more level in the retry, and the map is the default route's, bit for bit (its extra levels
+    are identities)."""
+    from jaxdamper._routes.exact import levels_for
+
+    _, ss = rattling
+    scene = _forced(4.5, d=10.0)  # no contact
+    prob = _periodic._Problem.make(scene)
+    assert prob.route.levels == levels_for(scene, 8 * ss.period) == 3
+    short = _periodic._Problem.make(scene, route=jd.Exact(max_events=32, levels=1))
+    zT, _ = short.flow(ss.state0)
+    assert short.route.levels == 2
+    np.testing.assert_array_equal(zT, prob.flow(ss.state0)[0])

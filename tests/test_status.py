@@ -76,6 +76,26 @@ def test_exact_route_sizes_its_event_buffer():
         jd.Exact(max_events=0)
 
 
+def test_exact_route_sizes_its_tables():
+    """`Exact()` leaves the replay tables' `levels` to `prepare`: the fewest that reach t1 in
+    steps of the fastest regime (32^(L-1) <= t1/h_min < 32^L). Levels beyond the need hold the
+    identity and zero integrals, so the sized route is the 6-level one bit for bit. Too few,
+    fixed by hand, raise naming `levels`; out of range is refused at construction."""
+    from jaxdamper._routes.exact import _min_step, levels_for
+
+    route = jd.Exact().prepare(SCENE)
+    steps = float(SCENE.t1 / _min_step(SCENE))
+    assert route.levels == levels_for(SCENE) and 32.0 ** (route.levels - 1) <= steps < 32.0**route.levels
+    sized = jd.simulate(SCENE, n_save=3)
+    full = jd.simulate(SCENE, jd.Exact(levels=6), n_save=3)
+    assert float(sized.rms_x1) == float(full.rms_x1) and float(sized.x1[-1]) == float(full.x1[-1])
+    bare = jd.set_params(SCENE, {"d": 10.0})  # no contact: one free-flight segment of 160 steps
+    with pytest.raises(Exception, match=r"tables reach \(32\^1 steps.*Exact\(levels=\.\.\.\) larger"):
+        jd.simulate(bare, jd.Exact(levels=1), n_save=3)
+    with pytest.raises(ValueError, match=r"`levels` must be None .* \[1, 8\]"):
+        jd.Exact(levels=9)
+
+
 def test_cli_sweep(tmp_path, capsys):
     """`jaxdamper sweep`: one array per varied parameter (C order for two), one named after the
     metric, `gradient` with --grad, `status` per member ("ok" or the failure), null for NaN;

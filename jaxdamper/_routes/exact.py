@@ -55,6 +55,7 @@ why the tables are built by a `lax.scan` over their levels.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import equinox as eqx
 import jax
@@ -207,7 +208,9 @@ _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 i
 _FORMS = ("x1sq", "tipsq", "energy", "d_struct", "d_contact", "w_ext")
 _N_GRID_REPLAY = 32  # the replay's step: 1/32 of each regime's shortest period, whatever n_grid is
 _K_REPLAY = 32  # entries per table level
-_LEVELS = 6  # table levels: a segment may span 32^6 ~ 1e9 steps (3e7 of the fastest periods)
+_LEVELS = 6  # table levels where `prepare` cannot size them (a traced horizon or regime): a
+# segment may span 32^6 ~ 1e9 steps (3e7 of the fastest periods)
+_MAX_LEVELS = 8
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 
 
@@ -247,7 +250,7 @@ def _powers(M, K):
     return X[..., : K + 1, :, :]
 
 
-def _replay_tables(model: LinearModel, h) -> _Tables:
+def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
     r"""Tables that make every segment of the replay a handful of matrix-vector products.
 
     A segment of length $\tau = (\sum_l d_l K^l)h + s$ (base-K digits $d_l$, $0 \le s < h$)
@@ -257,8 +260,10 @@ def _replay_tables(model: LinearModel, h) -> _Tables:
     The remainder $s$ is a degree-12 Taylor polynomial, exact to $(2\pi/32)^{13}/13! \approx
     2\times10^{-20}$ relative. $W(h)$ is one Van Loan exponential over one step, far too short
     for the cancellation that long Van Loan segments suffer; longer integrals are sums of
-    congruent copies, so nothing cancels. All of it is differentiable in $A$ (the parameters)."""
-    K, L = _K_REPLAY, _LEVELS
+    congruent copies, so nothing cancels. All of it is differentiable in $A$ (the parameters).
+    `levels` tables reach $K^{levels}$ steps; every level costs every segment a matrix-vector
+    product and a quadratic form per integral, so `Exact.prepare` sizes them to the horizon."""
+    K, L = _K_REPLAY, levels
     n = model.n
     Q = _forms(model)
     h = jax.lax.stop_gradient(h)  # the step only organises the tables; results do not depend on it
@@ -301,7 +306,7 @@ def _quad(Wf, z):
 def _entries(tb: _Tables, r, tau):
     """The table entries a segment of length tau (a value; no derivative flows here) in
     regime r uses: (L P entries (n, n), L W entries (F, n, n), whole steps, within reach)."""
-    K, L = _K_REPLAY, _LEVELS
+    K, L = _K_REPLAY, tb.P.shape[0]
     tau = jnp.maximum(jax.lax.stop_gradient(tau), 0.0)
     n_steps = jnp.floor(tau / tb.h[r])
     ok = n_steps < float(K) ** L
@@ -320,7 +325,7 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
     carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
     s = jnp.maximum(tau, 0.0) - n_steps * tb.h[r]
     ints = jnp.zeros(tb.Q.shape[1], z.dtype)
-    for lvl in range(_LEVELS):
+    for lvl in range(len(Pe)):
         ints = ints + _quad(We[lvl], z)
         z = mv(Pe[lvl], z)
     # remainder: z(t) = sum_j U_j t^j on [0, s], its integrals by 8-point Gauss-Legendre (exact
@@ -380,6 +385,12 @@ class Exact(AbstractRoute):
     - `graze_margin`: interior minima whose Hermite estimate lies within
       `graze_margin * dt^2 * |l''|` of zero are resolved exactly (default 1e-2, about 100x the
       cubic interpolation error at n_grid = 32).
+    - `levels`: levels of the replay's tables, which reach 32^levels steps of 1/32 of a
+      regime's fastest period (a segment, or the span from the last switch to a save time, may
+      be no longer). None (the default) lets `prepare` size them to [0, t1] where the scene's
+      horizon and regimes are concrete (scene 1 over 20 periods: 4), and compiles 6 where they
+      are traced; a number (1 to 8) fixes them. Each level costs every segment a few small
+      products (scene 1's RMS: 1.28 ms at 6 levels, 0.94 ms at 3).
     - `linear`: set by `prepare` (which `simulate` calls outside jit) when the scene is
       exactly the linear system of Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the
       horizon is then one matrix exponential, and no impacts are recorded (the walls coincide;
@@ -392,6 +403,7 @@ class Exact(AbstractRoute):
     graze_margin: float = eqx.field(static=True, default=1e-2)
     linear: bool = eqx.field(static=True, default=False)
     throw: bool = eqx.field(static=True, default=True)
+    levels: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.n_grid < 8:
@@ -402,6 +414,10 @@ class Exact(AbstractRoute):
                                             or self.max_events < 1):
             raise ValueError(f"Argument `max_events` must be None (sized by simulate) or an integer >= 1, but is "
                              f"{self.max_events!r}.")
+        if self.levels is not None and (isinstance(self.levels, bool) or not isinstance(self.levels, int)
+                                        or not 1 <= self.levels <= _MAX_LEVELS):
+            raise ValueError(f"Argument `levels` must be None (sized by prepare) or an integer in [1, {_MAX_LEVELS}], "
+                             f"but is {self.levels!r}.")
 
     @property
     def events(self) -> int:
@@ -409,12 +425,23 @@ class Exact(AbstractRoute):
         `simulate` grows it on overflow)."""
         return _DEFAULT_EVENTS if self.max_events is None else self.max_events
 
+    @property
+    def table_levels(self) -> int:
+        """The replay tables' levels this route compiles with: `levels`, or 6 where it is None."""
+        return _LEVELS if self.levels is None else self.levels
+
     def prepare(self, scene):
         """`linear=True` where the scene is exactly the linear system of Eqs. 5-6 (`is_linear`:
-        a concrete d = 0 with the unclamped law): the horizon is then one matrix exponential."""
-        if not self.linear and is_linear(scene):
-            return dataclasses.replace(self, linear=True)
-        return self
+        a concrete d = 0 with the unclamped law): the horizon is then one matrix exponential.
+        `levels`, where None, sized to [0, t1] (`levels_for`) when that is concrete."""
+        route = self
+        if not route.linear and is_linear(scene):
+            route = dataclasses.replace(route, linear=True)
+        if route.levels is None:
+            n = levels_for(scene)
+            if n is not None:
+                route = dataclasses.replace(route, levels=n)
+        return route
 
     def supports(self, scene):
         if not is_piecewise_linear(scene.damper.contact):
@@ -660,7 +687,8 @@ class Exact(AbstractRoute):
             """`value` as the value, the derivative of `x` as the derivative."""
             return value + (x - jax.lax.stop_gradient(x))
 
-        tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY))
+        L = self.table_levels
+        tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), L)
         n_forms = len(_FORMS)
 
         # the regime before each event and each segment's length, from the search (which fixed
@@ -687,7 +715,7 @@ class Exact(AbstractRoute):
             for jj in range(_TAYLOR_ORDER - 1, -1, -1):
                 R = R * s + tb.TP[r, jj]
             Phi = Pe[0]
-            for lvl in range(1, _LEVELS):
+            for lvl in range(1, len(Pe)):
                 Phi = mm(Pe[lvl], Phi)
             return mm(R, Phi), reach_i
 
@@ -778,13 +806,6 @@ class Exact(AbstractRoute):
 
         Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), tau_s, valid))
         Iseg = jnp.where(valid[:, None], Iseg, 0.0)
-        t1, result = record(
-            self.throw, t1, result, ~jnp.all(consistent), RESULTS.ill_conditioned,
-            f"Exact route: the replay's propagation of a segment disagrees with the search's state "
-            f"at a switch by more than {_CONSISTENT:g} of the state (round-off amplified by a stiff "
-            "or far-from-normal regime over a long segment). Check the scene's parameters, or "
-            "compare with jaxdamper.Hybrid(solver=diffrax.Kvaerno5()).",
-        )
         _, I_last, reach = _segment(tb, r_last, z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
         seg_I = jnp.concatenate([Iseg, jnp.zeros((1, n_forms))])
@@ -811,7 +832,16 @@ class Exact(AbstractRoute):
         t1, result = record(
             self.throw, t1, result, ~(reach & jnp.all(reach_ts) & jnp.all(reach_seg)), RESULTS.replay_reach,
             f"Exact route: a segment without switches is longer than the replay's tables reach "
-            f"({_K_REPLAY}^{_LEVELS} steps of 1/{_N_GRID_REPLAY} of the fastest period); shorten t1.",
+            f"({_K_REPLAY}^{L} steps of 1/{_N_GRID_REPLAY} of the regime's fastest period): pass "
+            f"Exact(levels=...) larger (at most {_MAX_LEVELS}), or shorten t1.",
+        )
+        # (after the reach: a segment beyond the tables' reach also disagrees with the search)
+        t1, result = record(
+            self.throw, t1, result, ~jnp.all(consistent), RESULTS.ill_conditioned,
+            f"Exact route: the replay's propagation of a segment disagrees with the search's state "
+            f"at a switch by more than {_CONSISTENT:g} of the state (round-off amplified by a stiff "
+            "or far-from-normal regime over a long segment). Check the scene's parameters, or "
+            "compare with jaxdamper.Hybrid(solver=diffrax.Kvaerno5()).",
         )
         csum = jax.tree_util.tree_map(lambda q: jnp.concatenate([jnp.zeros(1), jnp.cumsum(q)]), quad)
         cum = jax.tree_util.tree_map(lambda c, p: c[j] + p, csum, part)
@@ -843,6 +873,36 @@ class Exact(AbstractRoute):
             x_tip=zs @ model.c_tip,
             int_tip_sq=total["tipsq"],
         ), result)
+
+
+def _min_step(scene):
+    return jnp.min(_grid_steps(linear_model(scene), scene, _N_GRID_REPLAY))
+
+
+_min_step_jit = eqx.filter_jit(_min_step)
+
+
+def levels_for(scene, t1=None) -> int | None:
+    """The fewest replay-table levels that reach a segment as long as `t1` (default the scene's
+    horizon) in the scene's fastest regime: the smallest L with 32^L > t1/h_min. None where the
+    horizon or a regime's parameters are traced (under jit), so that they cannot be read."""
+    t1 = scene.t1 if t1 is None else t1
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene)):
+        # under a trace (once per compilation): what does not depend on a traced value is
+        # computed on the spot (a sweep over d still sizes its tables)
+        with jax.ensure_compile_time_eval():
+            h = _min_step(scene)
+    else:
+        h = _min_step_jit(scene)  # (one small compilation per kind of scene; eagerly ~11 ms a call)
+    if isinstance(h, jax.core.Tracer) or isinstance(t1, jax.core.Tracer):
+        return None
+    steps = float(t1) / float(h)
+    if not math.isfinite(steps):
+        return None
+    L = 1
+    while L < _MAX_LEVELS and float(_K_REPLAY) ** L <= steps:
+        L += 1
+    return L
 
 
 def is_linear(scene) -> bool:
