@@ -78,14 +78,16 @@ def test_exact_route_sizes_its_event_buffer():
 
 def test_exact_route_sizes_its_tables():
     """`Exact()` leaves the replay tables' `levels` to `prepare`: the fewest that reach t1 in
-    steps of the fastest regime (32^(L-1) <= t1/h_min < 32^L). Levels beyond the need hold the
+    steps of the fastest regime, rounded up to 4, 6 or 8 (t1/h_min < 32^L, and 32^(L-2) <=
+    t1/h_min above 4). Levels beyond the need hold the
     identity and zero integrals, so the sized route is the 6-level one bit for bit. Too few,
     fixed by hand, raise naming `levels`; out of range is refused at construction."""
     from jaxdamper._routes.exact import _min_step, levels_for
 
     route = jd.Exact().prepare(SCENE)
     steps = float(SCENE.t1 / _min_step(SCENE))
-    assert route.levels == levels_for(SCENE) and 32.0 ** (route.levels - 1) <= steps < 32.0**route.levels
+    L = route.levels
+    assert L == levels_for(SCENE) and L in (4, 6, 8) and steps < 32.0**L and (L == 4 or 32.0 ** (L - 2) <= steps)
     sized = jd.simulate(SCENE, n_save=3)
     full = jd.simulate(SCENE, jd.Exact(levels=6), n_save=3)
     assert float(sized.rms_x1) == float(full.rms_x1) and float(sized.x1[-1]) == float(full.x1[-1])

@@ -211,6 +211,7 @@ _K_REPLAY = 32  # entries per table level
 _LEVELS = 6  # table levels where `prepare` cannot size them (a traced horizon or regime): a
 # segment may span 32^6 ~ 1e9 steps (3e7 of the fastest periods)
 _MAX_LEVELS = 8
+_MIN_LEVELS = 4  # what `levels_for` sizes at the least (`Exact(levels=...)` may fix fewer)
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 
 
@@ -388,9 +389,9 @@ class Exact(AbstractRoute):
     - `levels`: levels of the replay's tables, which reach 32^levels steps of 1/32 of a
       regime's fastest period (a segment, or the span from the last switch to a save time, may
       be no longer). None (the default) lets `prepare` size them to [0, t1] where the scene's
-      horizon and regimes are concrete (scene 1 over 20 periods: 4), and compiles 6 where they
-      are traced; a number (1 to 8) fixes them. Each level costs every segment a few small
-      products (scene 1's RMS: 1.28 ms at 6 levels, 0.94 ms at 3).
+      horizon and regimes are concrete (`levels_for`: 4, 6 or 8; scene 1 over 20 periods: 4),
+      and compiles 6 where they are traced; a number (1 to 8) fixes them. Each level costs
+      every segment a few small products (scene 1's RMS: 1.28 ms at 6 levels, 1.02 ms at 4).
     - `linear`: set by `prepare` (which `simulate` calls outside jit) when the scene is
       exactly the linear system of Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the
       horizon is then one matrix exponential, and no impacts are recorded (the walls coincide;
@@ -884,8 +885,11 @@ _min_step_jit = eqx.filter_jit(_min_step)
 
 def levels_for(scene, t1=None) -> int | None:
     """The fewest replay-table levels that reach a segment as long as `t1` (default the scene's
-    horizon) in the scene's fastest regime: the smallest L with 32^L > t1/h_min. None where the
-    horizon or a regime's parameters are traced (under jit), so that they cannot be read."""
+    horizon) in the scene's fastest regime: the smallest L with 32^L > t1/h_min, rounded up to 4,
+    6 or 8, so that a loop over horizons or contact stiffnesses compiles few variants (4 reach
+    10^6 steps: scene 1 over 20 periods needs 4e4, a stability-map cell at omega1/omega = 1e4,
+    zeta1 0.5, over 2 periods 1.1e6). None where the horizon or a regime's parameters are traced (under jit), so
+    that they cannot be read."""
     t1 = scene.t1 if t1 is None else t1
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene)):
         # under a trace (once per compilation): what does not depend on a traced value is
@@ -902,7 +906,7 @@ def levels_for(scene, t1=None) -> int | None:
     L = 1
     while L < _MAX_LEVELS and float(_K_REPLAY) ** L <= steps:
         L += 1
-    return L
+    return min(max(L + L % 2, _MIN_LEVELS), _MAX_LEVELS)  # few variants: scenes share compilations
 
 
 def is_linear(scene) -> bool:
