@@ -275,6 +275,7 @@ def jd_timed(scene, route, rms="rms_x1"):
     scipy's runs do not pay."""
     import equinox as eqx
 
+    route = route.prepare(scene)  # what simulate does outside jit (under this jit it could not)
     scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x) if isinstance(x, float) else x, scene)
     dyn, static = eqx.partition(scene, eqx.is_array)
 
