@@ -137,7 +137,8 @@ class _Problem:
             raise NotImplementedError(reason)
         # prepared for the period, not the scene's t1: the replay's tables sized to reach 8
         # periods (continuation to Omega/8 before they are grown, in `_call`)
-        route = route.prepare(eqx.tree_at(lambda s: s.t1, scene, 16.0 * math.pi * k / float(scene.forcing.Omega)))
+        eight_periods = 16.0 * math.pi * k / float(scene.forcing.Omega)
+        route = route.prepare(eqx.tree_at(lambda s: s.t1, scene, eight_periods))
         from ._routes.hybrid import Hybrid
 
         if not isinstance(route, (Exact, Hybrid)):

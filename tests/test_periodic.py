@@ -506,7 +506,7 @@ def test_period_map_grows_tables_that_do_not_reach_a_period(rattling):
     _, ss = rattling
     scene = _forced(4.5, d=10.0)  # no contact
     prob = _periodic._Problem.make(scene)
-    assert prob.route.levels == levels_for(scene, 8 * ss.period) == 4  # 3 needed, rounded up to even
+    assert prob.route.levels == levels_for(scene, 8 * ss.period) == 4  # 3 needed, rounded up to 4
     short = _periodic._Problem.make(scene, route=jd.Exact(max_events=32, levels=1))
     zT, _ = short.flow(ss.state0)
     assert short.route.levels == 2

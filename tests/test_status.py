@@ -79,9 +79,9 @@ def test_exact_route_sizes_its_event_buffer():
 def test_exact_route_sizes_its_tables():
     """`Exact()` leaves the replay tables' `levels` to `prepare`: the fewest that reach t1 in
     steps of the fastest regime, rounded up to 4, 6 or 8 (t1/h_min < 32^L, and 32^(L-2) <=
-    t1/h_min above 4). Levels beyond the need hold the
-    identity and zero integrals, so the sized route is the 6-level one bit for bit. Too few,
-    fixed by hand, raise naming `levels`; out of range is refused at construction."""
+    t1/h_min above 4). Levels beyond the need hold the identity and zero integrals, so the sized
+    route is the 6-level one bit for bit. Too few, fixed by hand, raise naming `levels`; out of
+    range is refused at construction."""
     from jaxdamper._routes.exact import _min_step, levels_for
 
     route = jd.Exact().prepare(SCENE)

@@ -888,8 +888,8 @@ def levels_for(scene, t1=None) -> int | None:
     horizon) in the scene's fastest regime: the smallest L with 32^L > t1/h_min, rounded up to 4,
     6 or 8, so that a loop over horizons or contact stiffnesses compiles few variants (4 reach
     10^6 steps: scene 1 over 20 periods needs 4e4, a stability-map cell at omega1/omega = 1e4,
-    zeta1 0.5, over 2 periods 1.1e6). None where the horizon or a regime's parameters are traced (under jit), so
-    that they cannot be read."""
+    zeta1 0.5, over 2 periods 1.1e6). None where the horizon or a regime's parameters are traced
+    (under jit), so that they cannot be read."""
     t1 = scene.t1 if t1 is None else t1
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene)):
         # under a trace (once per compilation): what does not depend on a traced value is
