@@ -391,7 +391,8 @@ class Exact(AbstractRoute):
       be no longer). None (the default) lets `prepare` size them to [0, t1] where the scene's
       horizon and regimes are concrete (`levels_for`: 4, 6 or 8; scene 1 over 20 periods: 4),
       and compiles 6 where they are traced; a number (1 to 8) fixes them. Each level costs
-      every segment a few small products (scene 1's RMS: 1.28 ms at 6 levels, 1.02 ms at 4).
+      every segment a few small products (`python experiments/table_levels.py`: scene 1's RMS
+      1.19 ms at 6 levels, 1.00 ms at 4).
     - `linear`: set by `prepare` (which `simulate` calls outside jit) when the scene is
       exactly the linear system of Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the
       horizon is then one matrix exponential, and no impacts are recorded (the walls coincide;
