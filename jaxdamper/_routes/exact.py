@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -364,6 +365,68 @@ def _integrals_dict(ints):
     return {name: ints[..., i] for i, name in enumerate(_FORMS)}
 
 
+class _SearchConsts(NamedTuple):
+    """What the search's loop reads (per trajectory; batched under a sweep's vmap)."""
+
+    model: LinearModel
+    dts: jnp.ndarray  # (3,) grid step per regime
+    P: jnp.ndarray  # (3, block+1, n, n) grid propagators e^{A_r k dt_r}
+    TP: jnp.ndarray  # (3, 13, n, n) Taylor tables A_r^j / j!
+    GC: jnp.ndarray  # (3, 2, 2, 13, n) guard pieces' Taylor rows
+    GD: jnp.ndarray  # (3, 2, 2, 3, n) their rows for the value and two rates
+    t1: jnp.ndarray
+
+
+class _SearchState(NamedTuple):
+    """The search's loop state: the current grid point and the event buffers."""
+
+    i: jnp.ndarray  # switches found so far
+    t: jnp.ndarray  # time of the current grid state
+    z: jnp.ndarray  # current grid state (n,)
+    r: jnp.ndarray  # current regime
+    first: jnp.ndarray  # whether t is a switch (or t = 0): the first block tests leaving at once
+    done: jnp.ndarray  # scanned past t1 with nothing found
+    T: jnp.ndarray  # (E,) switching times (inf beyond the last)
+    Gd: jnp.ndarray  # (E,) guard that switched
+    Pc: jnp.ndarray  # (E,) its active piece
+    Zs: jnp.ndarray  # (E, n) state just before each switch
+
+
+def _event_loop(make_step, consts: _SearchConsts, init: _SearchState) -> _SearchState:
+    """Run the search's loop (`make_step(consts)` gives its body and its `active` test).
+
+    Under vmap this is a custom batching rule rather than jax's own: jax batches a while loop
+    whose condition differs between members by selecting the whole carry, event buffers
+    included, between the new and the old state at every iteration, which on a 200-clearance
+    sweep cost more than the search itself. Here the loop runs while any member is active, and
+    the body leaves an inactive member unchanged by construction (its buffers change only at a
+    switch), so nothing is selected whole."""
+
+    @jax.custom_batching.custom_vmap
+    def loop(consts, init):
+        body, active = make_step(consts)
+        return jax.lax.while_loop(active, body, init)
+
+    @loop.def_vmap
+    def loop_batched(axis_size, in_batched, consts, init):
+        consts_b, init_b = in_batched
+        consts = jax.tree_util.tree_map(jnp.asarray, consts)  # (unbatched leaves may be numpy)
+        init = jax.tree_util.tree_map(
+            lambda x, b: x if b else jnp.broadcast_to(x, (axis_size,) + jnp.shape(x)), init, init_b)
+        axes = jax.tree_util.tree_map(lambda b: 0 if b else None, consts_b)
+
+        def body(c):
+            return jax.vmap(lambda k, s: make_step(k)[0](s), in_axes=(axes, 0))(consts, c)
+
+        def cond(c):
+            return jnp.any(jax.vmap(lambda k, s: make_step(k)[1](s), in_axes=(axes, 0))(consts, c))
+
+        out = jax.lax.while_loop(cond, body, init)
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    return loop(consts, init)
+
+
 class Exact(AbstractRoute):
     """Exact propagation of piecewise-linear scenes by matrix exponentials.
 
@@ -460,7 +523,7 @@ class Exact(AbstractRoute):
         K = self.block
         E = _buffer_size(self.events)
         dts = _grid_steps(model, scene, self.n_grid)
-        ks = jnp.arange(K + 1, dtype=jnp.float64)
+        ks = np.arange(K + 1, dtype=np.float64)  # (numpy: the loop below may close over no tracer)
         P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
         # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
         # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
@@ -470,183 +533,185 @@ class Exact(AbstractRoute):
         GC = jnp.sum(model.pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, 2, 13, n)
         GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
 
-        def next_event(t, z, r):
-            dt = dts[r]
+        def make_step(consts: _SearchConsts):
+            """The search's loop body and its condition, over `consts` (which an outer
+            vmap may batch: see `_event_loop`)."""
+            model, dts, P, TP, GC, GD, t1 = consts
 
-            def ell_at(g, s, C):
-                """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
-                rate, active piece (the guard is the smaller piece)."""
-                vals, dvals, ddvals, d3vals = _poly3(C, s)
-                k = (vals[1] < vals[0]).astype(jnp.int64)
-                pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
-                sg = model.sign[r, g]
-                return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), sg * pick(d3vals), k
+            def next_event_parts(r):
+                dt = dts[r]
 
-            def refine(g, C, h, a, b, da, db, kind):
-                """Root in [0, h] of guard g (pieces' polynomials C from a grid state), or inf.
-                kind: 0 sign change, 1 interior minimum (graze candidate), 2 leaving at once,
-                3 start excursion; -1 not flagged."""
-                tol = 1e-12 * h
-                c2, c3 = _hermite_coeffs(a, b, da, db, h)
-                # extremum of the cubic as the start for the exact extremum (kinds 1 and 3)
-                disc = jnp.sqrt(jnp.maximum(c2**2 - 3 * c3 * da, 0.0))
-                c3s = jnp.where(c3 != 0, c3, 1e-300)
-                ext0 = jnp.where(
-                    jnp.abs(c3) * h > 1e-12 * jnp.abs(c2),
-                    (-c2 + jnp.where(kind == 1, 1.0, -1.0) * disc) / (3 * c3s),
-                    -da / jnp.where(c2 != 0, 2 * c2, 1.0),
+                def ell_at(g, s, C):
+                    """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
+                    rate, active piece (the guard is the smaller piece)."""
+                    vals, dvals, ddvals, d3vals = _poly3(C, s)
+                    k = (vals[1] < vals[0]).astype(jnp.int64)
+                    pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
+                    sg = model.sign[r, g]
+                    return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), sg * pick(d3vals), k
+
+                def refine(g, C, h, a, b, da, db, kind):
+                    """Root in [0, h] of guard g (pieces' polynomials C from a grid state), or inf.
+                    kind: 0 sign change, 1 interior minimum (graze candidate), 2 leaving at once,
+                    3 start excursion; -1 not flagged."""
+                    tol = 1e-12 * h
+                    c2, c3 = _hermite_coeffs(a, b, da, db, h)
+                    # extremum of the cubic as the start for the exact extremum (kinds 1 and 3)
+                    disc = jnp.sqrt(jnp.maximum(c2**2 - 3 * c3 * da, 0.0))
+                    c3s = jnp.where(c3 != 0, c3, 1e-300)
+                    ext0 = jnp.where(
+                        jnp.abs(c3) * h > 1e-12 * jnp.abs(c2),
+                        (-c2 + jnp.where(kind == 1, 1.0, -1.0) * disc) / (3 * c3s),
+                        -da / jnp.where(c2 != 0, 2 * c2, 1.0),
+                    )
+                    # root of the cubic in [0, h] for a sign change (Newton on the cubic from the
+                    # secant estimate): the exact Newton below then needs two or three iterations
+                    cub = lambda s: (a + s * (da + s * (c2 + s * c3)), da + s * (2 * c2 + 3 * s * c3))  # noqa: E731
+                    sr = jnp.clip(h * a / jnp.where(a != b, a - b, 1.0), 0.0, h)
+                    for _ in range(4):
+                        f, df = cub(sr)
+                        sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
+                    need_ext = (kind == 1) | (kind == 3)
+                    dfun = lambda s: ell_at(g, s, C)[1:4]  # noqa: E731 (f', f'', f''')
+                    s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
+                    l_ext = ell_at(g, s_ext, C)[0]
+                    lo = jnp.where(kind == 3, s_ext, 0.0)
+                    hi = jnp.where(kind == 1, s_ext, h)
+                    has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
+                    # start the root search at the cubic's root in the bracket (bisection-safe)
+                    root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
+                    fun = lambda s: ell_at(g, s, C)[0:3]  # noqa: E731
+                    need_root = (kind == 0) | (need_ext & has)
+                    root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
+                    root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
+                    root = jnp.where(kind == 2, 0.0, root)
+                    has = has | (kind == 3)
+                    piece = ell_at(g, root, C)[4]
+                    return jnp.where(has, root, jnp.inf), piece
+
+                def scan_block(tc, zc, first):
+                    """The first flagged interval of the block from grid state zc at time tc: whether
+                    there is one, what refine needs of it, and the block's end."""
+                    Z = mv(P[r], zc)  # (K+1, n)
+                    tk = tc + ks * dt
+                    ell, dell, ddell = _guard_values(GD[r], model.sign[r], Z)
+                    a, b = ell[:-1], ell[1:]
+                    da, db = dell[:-1], dell[1:]
+                    curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
+                    hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(
+                        a, b, da, db, dt
+                    )
+                    cross = (a > 0) & (b <= 0)
+                    graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < self.graze_margin * dt**2 * curv)
+                    is0 = (jnp.arange(K) == 0)[:, None] & first
+                    immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
+                    excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
+                    kind = jnp.where(
+                        immediate, 2, jnp.where(excursion, 3, jnp.where(cross, 0, 1))
+                    )
+                    flag = (cross | graze | immediate | excursion) & model.valid[r][None, :]
+                    flag = flag & (tk[:-1, None] < t1)
+                    anyk = jnp.any(flag, axis=1)
+                    kstar = jnp.argmax(anyk)
+                    found = jnp.any(anyk)
+                    at_k = (Z[kstar], a[kstar], b[kstar], da[kstar], db[kstar], kind[kstar], flag[kstar], tk[kstar],
+                            tk[kstar + 1], Z[kstar + 1])
+                    return found, at_k, tk[K], Z[K]
+
+                def refine_both(r, at_k):
+                    """Refine both guards of a flagged interval at once (a guard that is not flagged
+                    there skips its Newton loops and is discarded): the earliest root (inf for
+                    none), its guard and its active piece."""
+                    z_a, a_k, b_k, da_k, db_k, kind_k, flag_k = at_k[:7]
+                    C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
+                    roots, pieces = jax.vmap(
+                        lambda g, C_, a_, b_, da_, db_, kd: refine(g, C_, dt, a_, b_, da_, db_, kd)
+                    )(jnp.arange(2), C, a_k, b_k, da_k, db_k, jnp.where(flag_k, kind_k, -1))
+                    roots = jnp.where(flag_k, roots, jnp.inf)
+                    gbest = jnp.argmin(roots)
+                    return roots[gbest], gbest, pieces[gbest]
+
+                return scan_block, refine_both
+
+            # One flat, event-synchronous loop: every iteration scans one look-ahead block from the
+            # current grid state and, where the block holds a flagged interval, refines it (and
+            # records the switch, or goes on after the interval where it holds none). Under vmap
+            # each member advances by one block per iteration whatever the others do, so a batch
+            # runs for its longest member's number of blocks; nested loops (events, then blocks,
+            # then a refinement) ran each event for the slowest member's number of blocks at that
+            # event, and a 200-clearance sweep's search took 1.7 ms a member against 0.43 ms alone.
+            def active(c: _SearchState):
+                return ~c.done & (c.i < self.events)
+
+            def body(c: _SearchState) -> _SearchState:
+                """One block of the search from the member's grid state; a member that is no
+                longer active (done, or out of event slots) comes back unchanged."""
+                go = active(c)
+                r = c.r
+                scan_block, refine_both = next_event_parts(r)
+                found, at_k, t_end, z_end = scan_block(c.t, c.z, c.first)
+                found = found & go
+                t_k, t_k1, z_k1 = at_k[7], at_k[8], at_k[9]
+
+                def skip(r, at_k):
+                    return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
+
+                # a branch on a lone trajectory; under vmap (a select) both run, and the Newton
+                # loops of members with nothing flagged stop at once
+                root, g, p = jax.lax.cond(found, refine_both, skip, r, at_k)
+                t_ev = t_k + root
+                hit = found & jnp.isfinite(root) & (t_ev <= t1)
+                # the state at the switch, from the grid state by the same Taylor polynomial the
+                # root was found on (the root is converged to 1e-12 of a grid step; the replay's
+                # Newton step from its own matrix exponential then corrects by round-off only)
+                s_ev = jnp.where(hit, root, 0.0)
+                U = mv(TP[r], at_k[0])  # (13, n)
+                zm = U[-1]
+                for j in range(_TAYLOR_ORDER - 1, -1, -1):
+                    zm = zm * s_ev + U[j]
+                zp = mv(model.reset[r, g], zm)
+                # the buffers change in one slot, and only at a switch (no select of whole
+                # buffers: under vmap that cost more than the search itself)
+                i = jnp.minimum(c.i, E - 1)
+                T = c.T.at[i].set(jnp.where(hit, t_ev, c.T[i]))
+                Gd = c.Gd.at[i].set(jnp.where(hit, g, c.Gd[i]))
+                Pc = c.Pc.at[i].set(jnp.where(hit, p, c.Pc[i]))
+                Zs = c.Zs.at[i].set(jnp.where(hit, zm, c.Zs[i]))
+                # where to go on: from the switch (a new regime, its first block), after the
+                # flagged interval that held none, or after the block; done once past t1 with
+                # nothing found
+                t_next = jnp.where(hit, t_ev, jnp.where(found, t_k1, t_end))
+                z_next = jnp.where(hit, zp, jnp.where(found, z_k1, z_end))
+                done = ~hit & jnp.where(found, t_k1 >= t1, t_end >= t1)
+                return _SearchState(
+                    i=c.i + hit.astype(c.i.dtype),
+                    t=jnp.where(go, t_next, c.t),
+                    z=jnp.where(go, z_next, c.z),
+                    r=jnp.where(hit, model.target[r, g], r),
+                    first=jnp.where(go, hit, c.first),
+                    done=jnp.where(go, done, c.done),
+                    T=T, Gd=Gd, Pc=Pc, Zs=Zs,
                 )
-                # root of the cubic in [0, h] for a sign change (Newton on the cubic from the
-                # secant estimate): the exact Newton below then needs two or three iterations
-                cub = lambda s: (a + s * (da + s * (c2 + s * c3)), da + s * (2 * c2 + 3 * s * c3))  # noqa: E731
-                sr = jnp.clip(h * a / jnp.where(a != b, a - b, 1.0), 0.0, h)
-                for _ in range(4):
-                    f, df = cub(sr)
-                    sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
-                need_ext = (kind == 1) | (kind == 3)
-                dfun = lambda s: ell_at(g, s, C)[1:4]  # noqa: E731 (f', f'', f''')
-                s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
-                l_ext = ell_at(g, s_ext, C)[0]
-                lo = jnp.where(kind == 3, s_ext, 0.0)
-                hi = jnp.where(kind == 1, s_ext, h)
-                has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
-                # start the root search at the cubic's root in the bracket (bisection-safe)
-                root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
-                fun = lambda s: ell_at(g, s, C)[0:3]  # noqa: E731
-                need_root = (kind == 0) | (need_ext & has)
-                root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
-                root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
-                root = jnp.where(kind == 2, 0.0, root)
-                has = has | (kind == 3)
-                piece = ell_at(g, root, C)[4]
-                return jnp.where(has, root, jnp.inf), piece
 
-            def scan_block(tc, zc, first):
-                """The first flagged interval of the block from grid state zc at time tc: whether
-                there is one, what refine needs of it, and the block's end."""
-                Z = mv(P[r], zc)  # (K+1, n)
-                tk = tc + ks * dt
-                ell, dell, ddell = _guard_values(GD[r], model.sign[r], Z)
-                a, b = ell[:-1], ell[1:]
-                da, db = dell[:-1], dell[1:]
-                curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
-                hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(
-                    a, b, da, db, dt
-                )
-                cross = (a > 0) & (b <= 0)
-                graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < self.graze_margin * dt**2 * curv)
-                is0 = (jnp.arange(K) == 0)[:, None] & first
-                immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
-                excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
-                kind = jnp.where(
-                    immediate, 2, jnp.where(excursion, 3, jnp.where(cross, 0, 1))
-                )
-                flag = (cross | graze | immediate | excursion) & model.valid[r][None, :]
-                flag = flag & (tk[:-1, None] < t1)
-                anyk = jnp.any(flag, axis=1)
-                kstar = jnp.argmax(anyk)
-                found = jnp.any(anyk)
-                at_k = (Z[kstar], a[kstar], b[kstar], da[kstar], db[kstar], kind[kstar], flag[kstar], tk[kstar],
-                        tk[kstar + 1], Z[kstar + 1])
-                return found, at_k, tk[K], Z[K]
-
-            # two loops: the inner one only scans blocks for a flagged interval (cheap; a short
-            # block wastes little past the event), the outer one refines each flagged interval
-            # once, and goes on scanning after it when it holds no switch (a graze candidate
-            # that stays clear). Refining inside the scanning loop cost its fixed work at every
-            # block, which made short blocks slow.
-            _, at_shape, _, _ = jax.eval_shape(scan_block, t, z, jnp.asarray(True))
-            at0 = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), at_shape)
-
-            def scan_cond(c):
-                return ~(c[3] | c[4])
-
-            def scan_body(c):
-                tc, zc, first, _, _, _ = c
-                found, at_k, t_end, z_end = scan_block(tc, zc, first)
-                return (jnp.where(found, tc, t_end), jnp.where(found, zc, z_end), first & found, found,
-                        ~found & (t_end >= t1), at_k)
-
-            def cond(c):
-                return ~c[3]
-
-            def body(c):
-                tc, zc, first = c[0], c[1], c[2]
-                _, _, _, found, _, at_k = jax.lax.while_loop(
-                    scan_cond, scan_body, (tc, zc, first, jnp.asarray(False), jnp.asarray(False), at0))
-                # (with nothing found, flag_k is all False: the scan's last block flagged nothing)
-                z_a, a_k, b_k, da_k, db_k, kind_k, flag_k, t_k, t_k1, z_k1 = at_k
-                C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
-                # refine both guards of the flagged interval at once (a guard that is not
-                # flagged there skips its Newton loops and is discarded)
-                roots, pieces = jax.vmap(
-                    lambda g, C_, a_, b_, da_, db_, kd: refine(g, C_, dt, a_, b_, da_, db_, kd)
-                )(jnp.arange(2), C, a_k, b_k, da_k, db_k, jnp.where(flag_k, kind_k, -1))
-                roots = jnp.where(flag_k, roots, jnp.inf)
-                gbest = jnp.argmin(roots)
-                tbest = t_k + roots[gbest]
-                hit = found & jnp.isfinite(roots[gbest]) & (tbest <= t1)
-                # where to continue if nothing was hit: after the flagged interval, or (none
-                # flagged up to t1) done
-                done_now = hit | ~found | (t_k1 >= t1)
-                t_ev = jnp.where(hit, tbest, jnp.inf)
-                s_ev = jnp.where(hit, roots[gbest], 0.0)
-                return t_k1, z_k1, jnp.asarray(False), done_now, t_ev, gbest, pieces[gbest], z_a, s_ev
-
-            init = (t, z, jnp.asarray(True), jnp.asarray(False), jnp.inf, jnp.asarray(0), jnp.asarray(0), z, 0.0)
-            out = jax.lax.while_loop(cond, body, init)
-            return out[4:]
-
-        def ev_cond(c):
-            i, t, z, r, done, *_ = c
-            return (~done) & (i < self.events)
-
-        def ev_body(c):
-            i, t, z, r, done, T, Gd, Pc, Zs = c
-            t_ev, g, p, z_a, s_ev = next_event(t, z, r)
-            hit = jnp.isfinite(t_ev)
-            # the state at the switch, from the grid state by the same Taylor polynomial the
-            # root was found on (the root is converged to 1e-12 of a grid step; the replay's
-            # Newton step from its own matrix exponential then corrects by round-off only)
-            U = mv(TP[r], z_a)  # (13, n)
-            zm = U[-1]
-            for j in range(_TAYLOR_ORDER - 1, -1, -1):
-                zm = zm * s_ev + U[j]
-            t_ev = jnp.where(hit, t_ev, t)
-            zp = mv(model.reset[r, g], zm)
-            rn = model.target[r, g]
-            T = T.at[i].set(jnp.where(hit, t_ev, jnp.inf))
-            Gd = Gd.at[i].set(g)
-            Pc = Pc.at[i].set(p)
-            Zs = Zs.at[i].set(zm)
-            return (
-                i + hit.astype(i.dtype),
-                jnp.where(hit, t_ev, t),
-                jnp.where(hit, zp, z),
-                jnp.where(hit, rn, r),
-                ~hit,
-                T,
-                Gd,
-                Pc,
-                Zs,
-            )
+            return body, active
 
         z0 = model.z0
         r0 = initial_regime(model, z0)
-        init = (
-            jnp.asarray(0),
-            jnp.zeros(()),
-            z0,
-            r0,
-            jnp.asarray(False),
-            jnp.full((E,), jnp.inf),
-            jnp.zeros((E,), dtype=jnp.int64),
-            jnp.zeros((E,), dtype=jnp.int64),
-            jnp.zeros((E, model.n)),
+        init = _SearchState(
+            i=jnp.asarray(0),
+            t=jnp.zeros(()),
+            z=z0,
+            r=r0,
+            first=jnp.asarray(True),
+            done=jnp.asarray(False),
+            T=jnp.full((E,), jnp.inf),
+            Gd=jnp.zeros((E,), dtype=jnp.int64),
+            Pc=jnp.zeros((E,), dtype=jnp.int64),
+            Zs=jnp.zeros((E, model.n)),
         )
-        i, t, z, r, done, T, Gd, Pc, Zs = jax.lax.while_loop(ev_cond, ev_body, init)
-        overflow = ~done
-        return r0, T, Gd, Pc, Zs, i, overflow
+        out = _event_loop(make_step, _SearchConsts(model, dts, P, TP, GC, GD, t1), init)
+        overflow = ~out.done
+        return r0, out.T, out.Gd, out.Pc, out.Zs, out.i, overflow
 
     # ------------------------------------------------------------------ replay
     def run(self, scene, ts):
