@@ -175,16 +175,28 @@ def test_restitution_rule_resets():
 
 
 def test_vmap_over_clearance_matches_loop(ref5):
-    ds = jnp.array([0.05, 0.08, 0.12])
+    """The search's batching rule (`_routes.exact._event_loop`: one loop while any member is
+    active, members that are done left unchanged) gives each member its own switches: the
+    members here finish after different numbers of switches, and a nested vmap (the rule's
+    loop batched again) agrees too. Tolerances: batched and lone arithmetic differ at round-off."""
+    ds = jnp.array([0.05, 0.08, 0.12, 0.2])
 
-    def rms(d):
+    def run(d):
         scene = jd.Scene(ref5.structure, jd.ImpactDamper(ref5.damper.mu, d, ref5.damper.contact),
                          ref5.initial, ref5.t1)
-        return jd.simulate(scene, jd.Exact(), n_save=2).rms_x1
+        tr = jd.simulate(scene, jd.Exact(), n_save=2)
+        return tr.rms_x1, tr.n_events, tr.impacts.t_start
 
-    batched = jax.vmap(rms)(ds)
-    loop = jnp.stack([rms(d) for d in ds])
-    np.testing.assert_allclose(np.asarray(batched), np.asarray(loop), rtol=1e-13)
+    batched = jax.vmap(run)(ds)
+    nested = jax.vmap(jax.vmap(run))(ds.reshape(2, 2))
+    loop = [run(d) for d in ds]
+    n_ev = np.array([int(x[1]) for x in loop])
+    assert len(set(n_ev)) == len(ds), n_ev  # the members need different numbers of switches
+    for out in (batched, jax.tree_util.tree_map(lambda x: x.reshape((4,) + x.shape[2:]), nested)):
+        np.testing.assert_array_equal(np.asarray(out[1]), n_ev)
+        np.testing.assert_allclose(np.asarray(out[0]), [float(x[0]) for x in loop], rtol=1e-13)
+        np.testing.assert_allclose(np.asarray(out[2]), np.stack([np.asarray(x[2]) for x in loop]), rtol=1e-12,
+                                   atol=0, equal_nan=True)
 
 
 def test_gradient_wrt_clearance_matches_finite_differences(ref5):

@@ -11,12 +11,16 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
    extremum exactly (Newton on $\dot\ell$) and testing its sign, so a contact whose entry and
    exit fall inside one interval is not missed. Within an interval the guard is a degree-12
    polynomial in time (the Taylor series of $e^{A s}$ from the grid state, tabulated once per
-   trajectory), and brackets are refined by safeguarded Newton on it. Scanning and refining
-   are separate loops: blocks are scanned until one holds a flagged interval, which is refined
-   once, so a short block wastes little past the switch. One-off A/B in one process, scene 1's
-   RMS objective: refinement inside the scanning loop at block 32 (before) 1.39 ms, its
-   value_and_grad 5.02 ms, a 1000-clearance vmap 741/s; separate loops at block 32 1.35 ms,
-   4.97 ms, 635/s, bitwise the same results; at block 8 (the default) 1.20 ms, 4.70 ms, 755/s.
+   trajectory), and brackets are refined by safeguarded Newton on it. The search is one flat
+   loop: an iteration scans one block from the current grid state and, where the block holds
+   a flagged interval, refines it (a `lax.cond`, so a lone trajectory refines only there) and
+   records the switch, or goes on after the interval. Under vmap (a sweep) the loop's own
+   batching rule (`_event_loop`) runs the batched body while any member is active, and a
+   member that is done is left unchanged by construction: jax's rule for a while loop would
+   select the whole carry, event buffers included, at every iteration, and nested loops (per
+   switch, per block) would run each switch at the pace of the slowest member (*one-off* A/B,
+   scene 1's 200-clearance vmap: the search took 1.72 ms a member that way and takes 0.64 ms;
+   `python experiments/sweep_memory.py` measures whole sweeps).
 2. **Replay** (differentiable, a fixed-length, branch-free `lax.scan` over `max_events`). Each
    segment is propagated from the previous switch through per-trajectory tables (`_replay_tables`:
    $e^{A k 32^l h}$ for base-32 digits $k$ of the segment's length in steps $h$, and a Taylor
