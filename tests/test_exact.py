@@ -199,6 +199,35 @@ def test_vmap_over_clearance_matches_loop(ref5):
                                    atol=0, equal_nan=True)
 
 
+@pytest.mark.parametrize("mirror", [1.0, -1.0])
+def test_two_walls_flagged_in_one_search_interval(mirror):
+    """A tiny clearance crossed within one search interval (1/32 of a period): the impact mass
+    turns near one wall (at 4 ms) and reaches the other (at about 11 ms), so both guards are
+    flagged in the first interval, one as a graze candidate and one as a crossing. The search
+    refines one guard per iteration and holds the first root while it refines the second
+    (`Exact._search`); the earlier root must win. Where the turning point stays 1e-5 m clear of
+    its wall the first contact is at the far wall, where it passes 1e-5 m beyond it, at the near
+    wall. Mirrored, the two walls swap guard order. The reference is a 2048-point grid, whose
+    intervals separate the two: the first contact agrees to the root tolerance (1e-12 of a grid
+    step), the later ones to the grids' round-off amplified through a contact (about 3e-12)."""
+    W, A, d, ts = 2 * np.pi, 0.1, 1e-4, 4e-3
+    acc = A * W**2  # the relative acceleration in free flight near x1 = A, v1 = 0
+    v = -acc * ts
+    near = -mirror  # the near wall's `Impacts.wall` (-1 left, +1 right)
+    for gap, first_wall in ((1e-5, -near), (-1e-5, near)):
+        y0 = (-d / 2 + gap) + v**2 / (2 * acc)
+        sc = jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(0.05, d, jd.KelvinVoigt(50 * W, 0.1)),
+                      jd.InitialState(mirror * A, 0.0, mirror * (A + y0), mirror * v), t1=0.05)
+        got, ref = ([(c["t_start"], c["wall"]) for c in jd.simulate(sc, jd.Exact(n_grid=n), n_save=2).impacts.as_list()]
+                    for n in (32, 2048))
+        assert len(got) == len(ref) >= 2 and got[0][1] == ref[0][1] == first_wall, (got, ref)
+        assert ref[0][0] < 1 / 32  # the premise: both walls within the first interval
+        assert [w for _, w in got] == [w for _, w in ref]
+        np.testing.assert_allclose(got[0][0], ref[0][0], rtol=1e-12)
+        # later contacts: the two grids' round-off in the state, amplified through the contact
+        np.testing.assert_allclose([t for t, _ in got], [t for t, _ in ref], rtol=1e-10)
+
+
 def test_gradient_wrt_clearance_matches_finite_differences(ref5):
     """d enters only through the switching surfaces: the replay's implicit-function step makes
     the gradient exact. Central differences with h = 1e-6 d have truncation error ~h^2 ~ 1e-12."""

@@ -390,6 +390,9 @@ class _SearchState(NamedTuple):
     r: jnp.ndarray  # current regime
     first: jnp.ndarray  # whether t is a switch (or t = 0): the first block tests leaving at once
     done: jnp.ndarray  # scanned past t1 with nothing found
+    held: jnp.ndarray  # both guards flagged in the current interval; guard 0's root is held
+    held_root: jnp.ndarray  # that root (from the interval's grid state; inf for none)
+    held_piece: jnp.ndarray  # its active piece
     T: jnp.ndarray  # (E,) switching times (inf beyond the last)
     Gd: jnp.ndarray  # (E,) guard that switched
     Pc: jnp.ndarray  # (E,) its active piece
@@ -622,20 +625,18 @@ class Exact(AbstractRoute):
                             tk[kstar + 1], Z[kstar + 1])
                     return found, at_k, tk[K], Z[K]
 
-                def refine_both(r, at_k):
-                    """Refine both guards of a flagged interval at once (a guard that is not flagged
-                    there skips its Newton loops and is discarded): the earliest root (inf for
-                    none), its guard and its active piece."""
+                def refine_one(r, at_k, held):
+                    """Refine one guard of a flagged interval: guard 0 where it is flagged and
+                    not already held (see `body`), else guard 1. Its root (inf for none), the
+                    guard and its active piece."""
                     z_a, a_k, b_k, da_k, db_k, kind_k, flag_k = at_k[:7]
-                    C = jnp.sum(GC[r] * z_a, axis=-1)  # (2 guards, 2 pieces, 13)
-                    roots, pieces = jax.vmap(
-                        lambda g, C_, a_, b_, da_, db_, kd: refine(g, C_, dt, a_, b_, da_, db_, kd)
-                    )(jnp.arange(2), C, a_k, b_k, da_k, db_k, jnp.where(flag_k, kind_k, -1))
-                    roots = jnp.where(flag_k, roots, jnp.inf)
-                    gbest = jnp.argmin(roots)
-                    return roots[gbest], gbest, pieces[gbest]
+                    g = jnp.where(held | ~flag_k[0], 1, 0)
+                    C = jnp.sum(GC[r, g] * z_a, axis=-1)  # (2 pieces, 13)
+                    root, piece = refine(g, C, dt, a_k[g], b_k[g], da_k[g], db_k[g],
+                                         jnp.where(flag_k[g], kind_k[g], -1))
+                    return jnp.where(flag_k[g], root, jnp.inf), g, piece
 
-                return scan_block, refine_both
+                return scan_block, refine_one
 
             # One flat, event-synchronous loop: every iteration scans one look-ahead block from the
             # current grid state and, where the block holds a flagged interval, refines it (and
@@ -652,17 +653,27 @@ class Exact(AbstractRoute):
                 longer active (done, or out of event slots) comes back unchanged."""
                 go = active(c)
                 r = c.r
-                scan_block, refine_both = next_event_parts(r)
+                scan_block, refine_one = next_event_parts(r)
                 found, at_k, t_end, z_end = scan_block(c.t, c.z, c.first)
                 found = found & go
-                t_k, t_k1, z_k1 = at_k[7], at_k[8], at_k[9]
+                t_k, t_k1, z_k1, flag_k = at_k[7], at_k[8], at_k[9], at_k[6]
 
-                def skip(r, at_k):
+                def skip(r, at_k, held):
                     return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
 
                 # a branch on a lone trajectory; under vmap (a select) both run, and the Newton
-                # loops of members with nothing flagged stop at once
-                root, g, p = jax.lax.cond(found, refine_both, skip, r, at_k)
+                # loops of members with nothing flagged stop at once. One guard per iteration:
+                # where both are flagged in one interval (rare: a wall's graze candidate beside
+                # the other's crossing), guard 0's root is held and the same block is scanned
+                # again (the same values) to refine guard 1, and the earlier root wins (guard 0
+                # on a tie). Refining both at every iteration cost a batch twice the Newton work
+                root_g, g, p = jax.lax.cond(found, refine_one, skip, r, at_k, c.held)
+                both = found & flag_k[0] & flag_k[1]
+                hold = both & ~c.held
+                take_held = both & c.held & (c.held_root <= root_g)
+                root = jnp.where(hold, jnp.inf, jnp.where(take_held, c.held_root, root_g))
+                g = jnp.where(take_held, 0, g)
+                p = jnp.where(take_held, c.held_piece, p)
                 t_ev = t_k + root
                 hit = found & jnp.isfinite(root) & (t_ev <= t1)
                 # the state at the switch, from the grid state by the same Taylor polynomial the
@@ -687,13 +698,17 @@ class Exact(AbstractRoute):
                 t_next = jnp.where(hit, t_ev, jnp.where(found, t_k1, t_end))
                 z_next = jnp.where(hit, zp, jnp.where(found, z_k1, z_end))
                 done = ~hit & jnp.where(found, t_k1 >= t1, t_end >= t1)
+                move = go & ~hold  # a held interval is scanned again from the same state
                 return _SearchState(
                     i=c.i + hit.astype(c.i.dtype),
-                    t=jnp.where(go, t_next, c.t),
-                    z=jnp.where(go, z_next, c.z),
+                    t=jnp.where(move, t_next, c.t),
+                    z=jnp.where(move, z_next, c.z),
                     r=jnp.where(hit, model.target[r, g], r),
-                    first=jnp.where(go, hit, c.first),
-                    done=jnp.where(go, done, c.done),
+                    first=jnp.where(move, hit, c.first),
+                    done=jnp.where(move, done, c.done),
+                    held=jnp.where(go, hold, c.held),
+                    held_root=jnp.where(hold, root_g, c.held_root),
+                    held_piece=jnp.where(hold, p, c.held_piece),
                     T=T, Gd=Gd, Pc=Pc, Zs=Zs,
                 )
 
@@ -708,6 +723,9 @@ class Exact(AbstractRoute):
             r=r0,
             first=jnp.asarray(True),
             done=jnp.asarray(False),
+            held=jnp.asarray(False),
+            held_root=jnp.asarray(jnp.inf),
+            held_piece=jnp.asarray(0),
             T=jnp.full((E,), jnp.inf),
             Gd=jnp.zeros((E,), dtype=jnp.int64),
             Pc=jnp.zeros((E,), dtype=jnp.int64),
