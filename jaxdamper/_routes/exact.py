@@ -423,10 +423,10 @@ def _event_loop(make_step, consts: _SearchConsts, init: _SearchState) -> _Search
         axes = jax.tree_util.tree_map(lambda b: 0 if b else None, consts_b)
 
         def body(c):
-            return jax.vmap(lambda k, s: make_step(k)[0](s), in_axes=(axes, 0))(consts, c)
+            return jax.vmap(lambda k, s: make_step(k, batched=True)[0](s), in_axes=(axes, 0))(consts, c)
 
         def cond(c):
-            return jnp.any(jax.vmap(lambda k, s: make_step(k)[1](s), in_axes=(axes, 0))(consts, c))
+            return jnp.any(jax.vmap(lambda k, s: make_step(k, batched=True)[1](s), in_axes=(axes, 0))(consts, c))
 
         out = jax.lax.while_loop(cond, body, init)
         return out, jax.tree_util.tree_map(lambda _: True, out)
@@ -540,9 +540,12 @@ class Exact(AbstractRoute):
         GC = jnp.sum(model.pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, 2, 13, n)
         GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
 
-        def make_step(consts: _SearchConsts):
+        def make_step(consts: _SearchConsts, batched: bool = False):
             """The search's loop body and its condition, over `consts` (which an outer
-            vmap may batch: see `_event_loop`)."""
+            vmap may batch: see `_event_loop`). `batched`: the body is for `_event_loop`'s
+            batching rule, so it branches nowhere (a batched `lax.cond` is a select that
+            broadcasts every operand, the tables it closes over included, to the batch); a
+            lone trajectory's body refines and evaluates a switch only where there is one."""
             model, dts, P, TP, GC, GD, t1 = consts
 
             def next_event_parts(r):
@@ -661,13 +664,16 @@ class Exact(AbstractRoute):
                 def skip(r, at_k, held):
                     return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
 
-                # a branch on a lone trajectory; under vmap (a select) both run, and the Newton
-                # loops of members with nothing flagged stop at once. One guard per iteration:
+                # a branch on a lone trajectory; in the batched body every member refines (the
+                # Newton loops of members with nothing flagged stop at once). One guard per iteration:
                 # where both are flagged in one interval (rare: a wall's graze candidate beside
                 # the other's crossing), guard 0's root is held and the same block is scanned
                 # again (the same values) to refine guard 1, and the earlier root wins (guard 0
                 # on a tie). Refining both at every iteration cost a batch twice the Newton work
-                root_g, g, p = jax.lax.cond(found, refine_one, skip, r, at_k, c.held)
+                if batched:
+                    root_g, g, p = refine_one(r, at_k, c.held)
+                else:
+                    root_g, g, p = jax.lax.cond(found, refine_one, skip, r, at_k, c.held)
                 both = found & flag_k[0] & flag_k[1]
                 hold = both & ~c.held
                 take_held = both & c.held & (c.held_root <= root_g)
@@ -680,10 +686,17 @@ class Exact(AbstractRoute):
                 # root was found on (the root is converged to 1e-12 of a grid step; the replay's
                 # Newton step from its own matrix exponential then corrects by round-off only)
                 s_ev = jnp.where(hit, root, 0.0)
-                U = mv(TP[r], at_k[0])  # (13, n)
-                zm = U[-1]
-                for j in range(_TAYLOR_ORDER - 1, -1, -1):
-                    zm = zm * s_ev + U[j]
+                def taylor(z_a, s):
+                    U = mv(TP[r], z_a)  # (13, n)
+                    z = U[-1]
+                    for j in range(_TAYLOR_ORDER - 1, -1, -1):
+                        z = z * s + U[j]
+                    return z
+
+                if batched:
+                    zm = taylor(at_k[0], s_ev)
+                else:  # (where there is no switch, zm is not used)
+                    zm = jax.lax.cond(hit, taylor, lambda z_a, s: jnp.zeros_like(z_a), at_k[0], s_ev)
                 zp = mv(model.reset[r, g], zm)
                 # the buffers change in one slot, and only at a switch (no select of whole
                 # buffers: under vmap that cost more than the search itself)
