@@ -326,6 +326,14 @@ def _entries(tb: _Tables, r, tau):
     return Pe, We, n_steps, ok  # lists over levels (a stack would be materialised under vmap)
 
 
+def _horner(U, s):
+    """sum_j U_j s^j for Taylor rows U (13, n): the state a time s after the one U came from."""
+    z = U[-1]
+    for j in range(_TAYLOR_ORDER - 1, -1, -1):
+        z = z * s + U[j]
+    return z
+
+
 def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
     """State after the segment from z, and its integrals (F,), given its table entries; tau
     carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
@@ -345,10 +353,7 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
     Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
     QZ = jnp.sum(tb.Q[r][None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
     ints = ints + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
-    zs = U[-1]
-    for j in range(_TAYLOR_ORDER - 1, -1, -1):
-        zs = zs * s + U[j]
-    return zs, ints
+    return _horner(U, s), ints
 
 
 def _segment(tb: _Tables, r, z, tau):
@@ -641,13 +646,7 @@ class Exact(AbstractRoute):
 
                 return scan_block, refine_one
 
-            # One flat, event-synchronous loop: every iteration scans one look-ahead block from the
-            # current grid state and, where the block holds a flagged interval, refines it (and
-            # records the switch, or goes on after the interval where it holds none). Under vmap
-            # each member advances by one block per iteration whatever the others do, so a batch
-            # runs for its longest member's number of blocks; nested loops (events, then blocks,
-            # then a refinement) ran each event for the slowest member's number of blocks at that
-            # event, and a 200-clearance sweep's search took 1.7 ms a member against 0.43 ms alone.
+            # one flat loop (the module docstring; `_event_loop` runs it under vmap)
             def active(c: _SearchState):
                 return ~c.done & (c.i < self.events)
 
@@ -669,7 +668,7 @@ class Exact(AbstractRoute):
                 # where both are flagged in one interval (rare: a wall's graze candidate beside
                 # the other's crossing), guard 0's root is held and the same block is scanned
                 # again (the same values) to refine guard 1, and the earlier root wins (guard 0
-                # on a tie). Refining both at every iteration cost a batch twice the Newton work
+                # on a tie)
                 if batched:
                     root_g, g, p = refine_one(r, at_k, c.held)
                 else:
@@ -686,12 +685,9 @@ class Exact(AbstractRoute):
                 # root was found on (the root is converged to 1e-12 of a grid step; the replay's
                 # Newton step from its own matrix exponential then corrects by round-off only)
                 s_ev = jnp.where(hit, root, 0.0)
+
                 def taylor(z_a, s):
-                    U = mv(TP[r], z_a)  # (13, n)
-                    z = U[-1]
-                    for j in range(_TAYLOR_ORDER - 1, -1, -1):
-                        z = z * s + U[j]
-                    return z
+                    return _horner(mv(TP[r], z_a), s)
 
                 if batched:
                     zm = taylor(at_k[0], s_ev)
