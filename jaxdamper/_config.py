@@ -22,6 +22,7 @@ MEASURED_JAXLIB = ((0, 10),)
 XLA_CPU_FLAGS = (
     ("ynn_fusion_type", "--xla_cpu_experimental_ynn_fusion_type="),
     ("xla_backend_extra_options", "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000"),
+    ("xla_cpu_use_fusion_emitters", "--xla_cpu_use_fusion_emitters=false"),
 )
 
 _applied = False
@@ -38,7 +39,7 @@ def _jaxlib_version():
 
 
 def configure_xla_cpu(*, force: bool = False) -> bool:
-    """Add two XLA:CPU settings to `XLA_FLAGS` for small loops of small operations.
+    """Add three XLA:CPU settings to `XLA_FLAGS` for small loops of small operations.
 
     Call it before the process's first JAX computation (creating an array counts): XLA reads
     `XLA_FLAGS` once, when its backend starts, and a later call changes the variable but not
@@ -58,6 +59,9 @@ def configure_xla_cpu(*, force: bool = False) -> bool:
        XLA:CPU otherwise runs each operation of a loop body as a separate "thunk" at a fixed
        cost of a fraction of a microsecond each; its small-while-loop pass compiles a loop into
        one function instead, for loops below a byte threshold, and 1e9 takes every loop.
+    3. The legacy fusion emitters (`--xla_cpu_use_fusion_emitters=false`). XLA:CPU's newer
+       MLIR emitters compile the exact route's many small fusions more slowly; the legacy
+       emitters compile them in about two thirds of the time, at the same run time.
 
     What each changes, with the commands that measure it, is on the performance page
     (docs/performance.md, "XLA:CPU settings").

@@ -92,6 +92,7 @@ def _cli(*args):
 
 
 def test_cli_malformed_file_is_one_line_no_traceback(tmp_path):
+    """Through the `python -m jaxdamper.cli` entry point, in a subprocess."""
     f = tmp_path / "bad.json"
     f.write_text('{"structure": ')
     r = _cli("simulate", str(f), "--json")
@@ -99,12 +100,16 @@ def test_cli_malformed_file_is_one_line_no_traceback(tmp_path):
     assert r.stderr.count("\n") == 1 and "malformed JSON" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_cli_simulate_json_contract(tmp_path):
+def test_cli_simulate_json_contract(tmp_path, capsys):
+    """In-process (`cli.main`: the entry point's subprocess run is the test above)."""
+    from jaxdamper import cli
+
     f = tmp_path / "s.json"
     f.write_text(json.dumps(dict(REFERENCE_SCENE, t1=2.0)))
-    r = _cli("simulate", str(f), "--json", "--n-save", "5")
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
+    rc = cli.main(["simulate", str(f), "--json", "--n-save", "5"])
+    got = capsys.readouterr()
+    assert rc == 0, got.err
+    out = json.loads(got.out)
     for key in ("t", "x1", "v1", "x2", "v2"):
         assert len(out[key]) == 5
     assert out["t"][0] == 0.0 and out["t"][-1] == 2.0
@@ -151,16 +156,20 @@ def test_import_starts_no_computation():
 
 @pytest.mark.skipif(not jax.lib.__version__.startswith("0.10."), reason="the XLA:CPU settings apply to jaxlib 0.10 only")
 def test_configure_xla_cpu_adds_settings_once_and_never_over_the_users():
-    # a clean environment gets both settings, once however often it is called
+    # a clean environment gets every setting, once however often it is called
     tuned, flags = _flags_after_configure({}, calls=2)
     assert tuned
     assert flags.count("--xla_cpu_experimental_ynn_fusion_type=") == 1
     assert flags.count("xla_cpu_small_while_loop_byte_threshold=1000000000") == 1
+    assert flags.count("--xla_cpu_use_fusion_emitters=false") == 1
+    # a user's own choice of an option wins
+    tuned, flags = _flags_after_configure({"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"})
+    assert tuned and flags.count("xla_cpu_use_fusion_emitters") == 1 and "emitters=true" in flags
     # a user's own backend options are left alone (the flag would replace them)
     mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0"
     tuned, flags = _flags_after_configure({"XLA_FLAGS": mine})
     assert tuned and flags.startswith(mine) and flags.count("xla_backend_extra_options") == 1
-    # and JAXDAMPER_XLA_FLAGS=0 turns both off
+    # and JAXDAMPER_XLA_FLAGS=0 turns them all off
     tuned, flags = _flags_after_configure({"JAXDAMPER_XLA_FLAGS": "0"})
     assert not tuned and flags == ""
 
