@@ -24,6 +24,7 @@ import numpy as np
 
 import jaxdamper as jd
 from jaxdamper.paper.reference import piecewise_reference
+from jaxdamper.paper.reproduce import clearance_scene
 from _common import Stopwatch, load_json, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()
@@ -34,9 +35,7 @@ RTOL, ATOL = 1e-10, 1e-11
 
 
 def scene(ratio, zeta1):
-    law = jd.Clamped(jd.KelvinVoigt(ratio * W, zeta1))
-    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(0.05, 0.5 / W, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
-                    t1=T1)
+    return clearance_scene(0.05, 0.5 / W, T1, ratio=ratio, zeta1=zeta1)
 
 
 class _OverBudget(Exception):

@@ -27,6 +27,7 @@ import numpy as np
 
 import jaxdamper as jd
 from jaxdamper.paper import bench
+from jaxdamper.paper.reproduce import clearance_scene
 from _common import Stopwatch, load_json, parser, pyplot, save_figure, save_json
 
 jd.configure_xla_cpu()  # the CLI's XLA:CPU settings, before the first computation (this times things)
@@ -36,9 +37,7 @@ RTOL = 1e-6
 
 
 def scene(ratio, zeta1, periods=2.0):
-    law = jd.Clamped(jd.KelvinVoigt(ratio * W, zeta1))
-    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(0.05, 0.5 / W, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
-                    t1=periods)
+    return clearance_scene(0.05, 0.5 / W, periods, ratio=ratio, zeta1=zeta1)
 
 
 def jd_methods():

@@ -8,14 +8,13 @@ import pytest
 
 import jaxdamper as jd
 from jaxdamper.paper.reference import piecewise_reference
+from jaxdamper.paper.reproduce import clearance_scene
 
 W = 2 * math.pi
 
 
 def scene(ratio, zeta1, periods):
-    law = jd.Clamped(jd.KelvinVoigt(ratio * W, zeta1))
-    return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(0.05, 0.5 / W, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
-                    t1=periods)
+    return clearance_scene(0.05, 0.5 / W, periods, ratio=ratio, zeta1=zeta1)
 
 
 def rel(a, b):

@@ -232,12 +232,14 @@ def figs4_5(quick, out):
 
 
 # ---------------------------------------------------------------- Fig. 6: the clearance
-def clearance_scene(mu, d, periods=20.0):
+def clearance_scene(mu, d, periods=20.0, *, ratio=50.0, zeta1=0.1):
     """Fig. 6's kind of scene: M = 1, omega = 2 pi, zeta = 0.01, clamped Kelvin-Voigt
-    omega1 = 50 omega, zeta1 = 0.1, both masses released together at v0 = 1."""
+    omega1 = `ratio` omega (50), `zeta1` (0.1), both masses released together at v0 = 1. With
+    mu = 0.05 and d = 0.5 v0/omega it is the reference scene with a clamped contact, the scene
+    of the stability map (`ratio`, `zeta1` varied)."""
     import jaxdamper as jd
 
-    law = jd.Clamped(jd.KelvinVoigt(50 * W, 0.1))
+    law = jd.Clamped(jd.KelvinVoigt(ratio * W, zeta1))
     return jd.Scene(jd.SDOF(1.0, W, 0.01), jd.ImpactDamper(mu, d, law), jd.InitialState(0.0, 1.0, 0.0, 1.0),
                     t1=periods)
 
