@@ -29,6 +29,9 @@ import sys
 
 from _common import parser, pyplot, save_figure, save_json
 
+CASES = ("forward", "value_and_grad", "vmap")
+QUANTITIES = ("first_call_s", "xla_compile_s", "run_ms")
+
 CHILD = r"""
 import json, sys, time
 import numpy as np
@@ -89,11 +92,10 @@ def main(out, quick, rounds):
             runs[name].append(rec)
             print(f"round {k + 1}, {name}: " + ", ".join(
                 f"{c} first {rec[c]['first_call_s']:.2f} s, xla {rec[c]['xla_compile_s']:.2f} s, run {rec[c]['run_ms']:.2f} ms"
-                for c in ("forward", "value_and_grad", "vmap")), flush=True)
+                for c in CASES), flush=True)
     summary = {}
     for name, recs in runs.items():
-        summary[name] = {c: {q: statistics.median(r[c][q] for r in recs) for q in ("first_call_s", "xla_compile_s", "run_ms")}
-                         for c in ("forward", "value_and_grad", "vmap")}
+        summary[name] = {c: {q: statistics.median(r[c][q] for r in recs) for q in QUANTITIES} for c in CASES}
         summary[name]["flags"] = recs[0]["flags"]
     save_json(out, "compile_time.json", {
         "scene": "reference (scene 1), RMS of x1, Exact(max_events=256); forward and value_and_grad in "
@@ -104,15 +106,14 @@ def main(out, quick, rounds):
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     names = list(summary)
+    base = summary[names[0]]
     width = 0.8 / len(names)
     for i, name in enumerate(names):
-        xs = [j + (i - (len(names) - 1) / 2) * width for j in range(3)]
-        axes[0].bar(xs, [summary[name][c]["first_call_s"] for c in ("forward", "value_and_grad", "vmap")], width, label=name)
-        base = summary[names[0]]
-        axes[1].bar(xs, [summary[name][c]["run_ms"] / base[c]["run_ms"] for c in ("forward", "value_and_grad", "vmap")],
-                    width, label=name)
+        xs = [j + (i - (len(names) - 1) / 2) * width for j in range(len(CASES))]
+        axes[0].bar(xs, [summary[name][c]["first_call_s"] for c in CASES], width, label=name)
+        axes[1].bar(xs, [summary[name][c]["run_ms"] / base[c]["run_ms"] for c in CASES], width, label=name)
     for ax, title in ((axes[0], "first call: trace + compile + one run [s]"), (axes[1], "run time / XLA defaults'")):
-        ax.set_xticks(range(3), ["forward", "value_and_grad", "vmap 200"])
+        ax.set_xticks(range(len(CASES)), ["forward", "value_and_grad", "vmap 200"])
         ax.set_title(title)
     axes[0].axhline(2.0, color="0.4", lw=0.8, ls="--")
     axes[0].axhline(4.0, color="0.4", lw=0.8, ls=":")

@@ -60,8 +60,8 @@ def configure_xla_cpu(*, force: bool = False) -> bool:
        cost of a fraction of a microsecond each; its small-while-loop pass compiles a loop into
        one function instead, for loops below a byte threshold, and 1e9 takes every loop.
     3. The legacy fusion emitters (`--xla_cpu_use_fusion_emitters=false`). XLA:CPU's newer
-       MLIR emitters compile the exact route's many small fusions more slowly; the legacy
-       emitters compile them in about two thirds of the time, at the same run time.
+       MLIR emitters compile the exact route's many small fusions more slowly; with the legacy
+       emitters XLA's compile takes 15-30% less time, and the programs run as fast or faster.
 
     What each changes, with the commands that measure it, is on the performance page
     (docs/performance.md, "XLA:CPU settings").

@@ -39,6 +39,22 @@ def ref5():
     return jd.io.reference_scene(t1=5.0)
 
 
+@pytest.fixture
+def run_cli(capsys):
+    """`run_cli(argv)`: the `jaxdamper` command run in this process (`cli.main`, no interpreter
+    start and import per call), returning its exit status, stdout and stderr. The
+    `python -m jaxdamper.cli` entry point has its own subprocess tests (tests/test_inputs.py,
+    tests/test_reproduce.py)."""
+    from jaxdamper import cli
+
+    def run(argv):
+        rc = cli.main(list(argv))
+        out = capsys.readouterr()
+        return rc, out.out, out.err
+
+    return run
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _free_compiled_code():
     """Drop jax's compilation caches after each test module: the session otherwise keeps every

@@ -161,31 +161,22 @@ def test_unknown_parameter_is_named():
         jd.get_params(jd.io.reference_scene(t1=1.0), ["gap"])
 
 
-def test_cli_sensitivity_and_optimise_json_contract(tmp_path, capsys):
-    """In-process (`cli.main`), so that its compilations are shared with this module's; the
-    `python -m jaxdamper.cli` entry point itself runs in tests/test_inputs.py."""
+def test_cli_sensitivity_and_optimise_json_contract(tmp_path, run_cli):
     import json
-
-    from jaxdamper import cli
-
-    def run(*argv):
-        rc = cli.main(list(argv))
-        out = capsys.readouterr()
-        return rc, out.out, out.err
 
     f = tmp_path / "s.json"
     f.write_text(json.dumps(dict(jd.io.REFERENCE_SCENE, t1=1.0)))
-    rc, out, err = run("sensitivity", str(f), "--wrt", "zeta1,x20,d", "--metric", "rms", "--json")
+    rc, out, err = run_cli(["sensitivity", str(f), "--wrt", "zeta1,x20,d", "--metric", "rms", "--json"])
     assert rc == 0, err
     out = json.loads(out)
     assert set(out["gradient"]) == {"zeta1", "x20", "d"} and all(math.isfinite(v) for v in out["gradient"].values())
-    rc, out, err = run("optimise", str(f), "--params", "d", "--objective", "rms", "--steps", "5", "--json")
+    rc, out, err = run_cli(["optimise", str(f), "--params", "d", "--objective", "rms", "--steps", "5", "--json"])
     assert rc == 0, err
     out = json.loads(out)
     assert set(out) >= {"optimum", "objective_start", "objective_end", "steps", "history"}
     assert "d" in out["optimum"] and out["objective_end"] <= out["objective_start"]
     assert len(out["history"]) == out["steps"]
-    rc, out, err = run("optimise", str(f), "--params", "gap", "--json")
+    rc, out, err = run_cli(["optimise", str(f), "--params", "gap", "--json"])
     assert rc == 2 and "unknown parameter gap" in err
 
 

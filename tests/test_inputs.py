@@ -100,16 +100,12 @@ def test_cli_malformed_file_is_one_line_no_traceback(tmp_path):
     assert r.stderr.count("\n") == 1 and "malformed JSON" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_cli_simulate_json_contract(tmp_path, capsys):
-    """In-process (`cli.main`: the entry point's subprocess run is the test above)."""
-    from jaxdamper import cli
-
+def test_cli_simulate_json_contract(tmp_path, run_cli):
     f = tmp_path / "s.json"
     f.write_text(json.dumps(dict(REFERENCE_SCENE, t1=2.0)))
-    rc = cli.main(["simulate", str(f), "--json", "--n-save", "5"])
-    got = capsys.readouterr()
-    assert rc == 0, got.err
-    out = json.loads(got.out)
+    rc, out, err = run_cli(["simulate", str(f), "--json", "--n-save", "5"])
+    assert rc == 0, err
+    out = json.loads(out)
     for key in ("t", "x1", "v1", "x2", "v2"):
         assert len(out[key]) == 5
     assert out["t"][0] == 0.0 and out["t"][-1] == 2.0

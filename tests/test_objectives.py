@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 import jaxdamper as jd
-from jaxdamper import cli
 
 OMEGA, ZETA, V0, T1 = 2 * math.pi, 0.02, 1.0, 10.0
 TIGHT = jd.Smooth(eps=1e-5, rtol=1e-12, atol=1e-14)
@@ -106,22 +105,16 @@ def _scene_file(tmp_path, scene, name):
     return str(path)
 
 
-def _run(capsys, argv):
-    rc = cli.main(argv)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def test_cli_optimise_smooth_optimises_the_smoothed_objective(tmp_path, capsys):
+def test_cli_optimise_smooth_optimises_the_smoothed_objective(tmp_path, run_cli):
     """`--smooth REL` optimises jd.smoothed_objective(fn, {d: REL}, relative=True) with Adam:
     the reported start value is the smoothed objective's (not the raw one), the
     finite-difference check is skipped, and two Adam steps of learning rate 1e-3 change d by
     about 1e-3 in its softplus variable, downhill."""
     scene = jd.io.reference_scene(t1=1.0)
     path = _scene_file(tmp_path, scene, "ref1")
-    rc, out, err = _run(capsys, ["optimise", path, "--params", "d", "--smooth", "0.1", "--steps", "2",
-                                 "--lr", "1e-3", "--method", "smooth", "--rtol", "1e-10", "--atol", "1e-12",
-                                 "--json"])
+    rc, out, err = run_cli(["optimise", path, "--params", "d", "--smooth", "0.1", "--steps", "2",
+                            "--lr", "1e-3", "--method", "smooth", "--rtol", "1e-10", "--atol", "1e-12",
+                            "--json"])
     assert rc == 0, err
     res = json.loads(out)
     assert res["smoothed"] == 0.1 and res["gradient_check"] is None and res["steps"] == 2
@@ -133,12 +126,12 @@ def test_cli_optimise_smooth_optimises_the_smoothed_objective(tmp_path, capsys):
     g = float(jax.grad(sm)({"d": jnp.asarray(d0)})["d"])
     step = res["optimum"]["d"] - d0
     assert np.sign(step) == -np.sign(g) and 1e-4 * d0 < abs(step) < 0.1 * d0, (step, g)
-    rc, out, err = _run(capsys, ["optimise", path, "--params", "d", "--smooth", "0", "--json"])
+    rc, out, err = run_cli(["optimise", path, "--params", "d", "--smooth", "0", "--json"])
     assert rc == 2 and "--smooth" in err
 
 
 @pytest.mark.parametrize("mode", ["raise", "warn", "ignore"])
-def test_cli_optimise_on_rough(tmp_path, capsys, monkeypatch, mode):
+def test_cli_optimise_on_rough(tmp_path, run_cli, monkeypatch, mode):
     """`--on-rough` against a gradient check that reports a rough objective (replaced here: the
     check itself is tested on a rough objective in test_gradients.py): raise stops with exit
     status 2 and the message before any step, warn prints the warning and goes on, ignore does
@@ -153,8 +146,8 @@ def test_cli_optimise_on_rough(tmp_path, capsys, monkeypatch, mode):
 
     monkeypatch.setattr(_optimise, "_check_gradient", rough)
     path = _scene_file(tmp_path, jd.io.reference_scene(t1=1.0), "ref1")
-    rc, out, err = _run(capsys, ["optimise", path, "--params", "d", "--steps", "1", "--method", "smooth",
-                                 "--rtol", "1e-10", "--atol", "1e-12", "--on-rough", mode, "--json"])
+    rc, out, err = run_cli(["optimise", path, "--params", "d", "--steps", "1", "--method", "smooth",
+                            "--rtol", "1e-10", "--atol", "1e-12", "--on-rough", mode, "--json"])
     if mode == "raise":
         assert rc == 2 and "not informative" in err and out == "" and len(calls) == 1, (rc, err)
         return

@@ -9,14 +9,10 @@ def cli(*args):
     return subprocess.run([sys.executable, "-m", "jaxdamper.cli", *args], capture_output=True, text=True)
 
 
-def test_reproduce_writes_report_with_paper_and_computed_values(tmp_path, capsys):
-    """In-process (`cli.main`: the entry point's subprocess run is the test below)."""
-    from jaxdamper import cli as jd_cli
-
-    rc = jd_cli.main(["reproduce", "--quick", "--quiet", "--only", "reference,figs4_5", "--out", str(tmp_path)])
-    got = capsys.readouterr()
-    assert rc == 0, got.err
-    assert got.out == ""  # --quiet prints nothing (and draws no progress bar)
+def test_reproduce_writes_report_with_paper_and_computed_values(tmp_path, run_cli):
+    rc, out, err = run_cli(["reproduce", "--quick", "--quiet", "--only", "reference,figs4_5", "--out", str(tmp_path)])
+    assert rc == 0, err
+    assert out == ""  # --quiet prints nothing (and draws no progress bar)
     report = (tmp_path / "report.md").read_text()
     assert "| alpha at beta = 1 | e^-2 = 0.1353 |" in report and "max \\|alpha_sim - Eq. 27\\|" in report
     for f in ("trajectory.png", "phase.png", "energy.png", "figs4_5.png", "summary.json", "results.json"):
