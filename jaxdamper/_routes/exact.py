@@ -226,23 +226,27 @@ class _Tables(eqx.Module):
 
     h: jnp.ndarray  # (3,) step per regime
     P: jnp.ndarray  # (L, 3, K+1, n, n): level l, entry k = e^{A k K^l h}
-    W: jnp.ndarray  # (L, 3, K+1, F, n, n): int_0^{k K^l h} e^{A^T t} Q_f e^{A t} dt
+    W: dict  # form name -> (L, 3, K+1, n, n): int_0^{k K^l h} e^{A^T t} Q_f e^{A t} dt
     TP: jnp.ndarray  # (3, 13, n, n) A^j / j!
-    Q: jnp.ndarray  # (3, F, n, n) the quadratic forms
+    Q: dict  # form name -> (3, n, n), the quadratic form per regime
 
 
 def _forms(model: LinearModel):
-    """The quadratic forms integrated over the trajectory, per regime (3, F, n, n), in the
-    order of _FORMS: x1^2, tip^2, structural energy, structural dissipation rate, contact
-    dissipation rate (zero in free flight), external power."""
+    """The quadratic forms integrated over the trajectory, name -> (3, n, n) per regime (names
+    in _FORMS): x1^2, tip^2, structural energy, structural dissipation rate, contact
+    dissipation rate (zero in free flight), external power.
+
+    Each form is its own array through the tables, the segments and the sums (no stacked form
+    axis), so that jit's dead-code elimination drops every form a metric does not read: the
+    RMS objective integrates x1^2 alone (see the performance page for what that saves)."""
     a = jnp.zeros_like(model.c_v1).at[V2].set(1.0) - model.c_v1  # relative velocity
     Pext = model.P_ext if model.forced else jnp.zeros_like(model.Q_diss)
     base = [jnp.outer(model.c_x1, model.c_x1), jnp.outer(model.c_tip, model.c_tip), 0.5 * model.Q_energy,
             model.Q_diss, model.m * model.c1_over_m * jnp.outer(a, a), 0.5 * (Pext + Pext.T)]
-    Q = jnp.stack(base)
-    contact = jnp.asarray([0.0, 1.0, 1.0])
-    scale = jnp.ones((3, len(_FORMS))).at[:, 4].set(contact)
-    return Q[None] * scale[:, :, None, None]
+    regimes = jnp.ones((3, 1, 1))
+    Q = {name: q[None] * regimes for name, q in zip(_FORMS, base)}
+    Q["d_contact"] = Q["d_contact"] * jnp.asarray([0.0, 1.0, 1.0])[:, None, None]  # free flight: none
+    return Q
 
 
 def _powers(M, K):
@@ -283,35 +287,39 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
         F = expm(jnp.concatenate([top, bot], axis=0) * dt, _STEP_SQUARINGS)
         return c * mm(F[n:, n:].T, F[:n, n:])
 
-    W1 = jax.vmap(lambda A, Qr, dt: jax.vmap(lambda Qf: w_step(A, Qf, dt))(Qr))(model.A, Q, h)  # (3, F, n, n)
+    W1 = {name: jax.vmap(w_step)(model.A, Qf, h) for name, Qf in Q.items()}  # each (3, n, n)
 
     def level(carry, _):
         P1, W1 = carry
         P = _powers(P1, K)  # (3, K+1, n, n)
         PT = jnp.swapaxes(P[:, :K], -1, -2)
-        terms = mm(mm(PT[:, :, None], W1[:, None]), P[:, :K, None])  # (3, K, F, n, n)
-        W = jnp.concatenate([jnp.zeros_like(terms[:, :1]), jnp.cumsum(terms, axis=1)], axis=1)
-        return (P[:, K], W[:, K]), (P, W)
+        W, Wn = {}, {}
+        for name, W1f in W1.items():
+            terms = mm(mm(PT, W1f[:, None]), P[:, :K])  # (3, K, n, n)
+            W[name] = jnp.concatenate([jnp.zeros_like(terms[:, :1]), jnp.cumsum(terms, axis=1)], axis=1)
+            Wn[name] = W[name][:, K]
+        return (P[:, K], Wn), (P, W)
 
     # a scan over the levels, not a Python loop: XLA:CPU compiles a loop whole (see
     # `jaxdamper._tune_xla_cpu`), where the unrolled levels ran as some 100 separate kernels
     _, (Ps, Ws) = jax.lax.scan(level, (P1, W1), None, length=L)
     TP = jax.vmap(_taylor_table)(model.A)
-    P_all = eqx.error_if(
-        Ps, ~(jnp.all(jnp.isfinite(Ps[0])) & jnp.all(jnp.isfinite(Ws[0]))),
-        "Exact route: the matrix exponential of one grid step overflowed (a regime matrix far from "
-        "normal, or a non-finite parameter); check the scene's parameters.")
+    overflow = ("Exact route: the matrix exponential of one grid step overflowed (a regime matrix far "
+                "from normal, or a non-finite parameter); check the scene's parameters.")
+    P_all = eqx.error_if(Ps, ~jnp.all(jnp.isfinite(Ps[0])), overflow)
+    # each form's check rides on its own table, so that a form the metric drops takes its check along
+    Ws = {name: eqx.error_if(Wf, ~jnp.all(jnp.isfinite(Wf[0])), overflow) for name, Wf in Ws.items()}
     return _Tables(h=h, P=P_all, W=Ws, TP=TP, Q=Q)
 
 
 def _quad(Wf, z):
-    """z^T W_f z for a stack of forms (F, n, n)."""
+    """z^T W_f z for one form (n, n)."""
     return jnp.sum(Wf * (z[:, None] * z[None, :]), axis=(-1, -2))
 
 
 def _entries(tb: _Tables, r, tau):
     """The table entries a segment of length tau (a value; no derivative flows here) in
-    regime r uses: (L P entries (n, n), L W entries (F, n, n), whole steps, within reach)."""
+    regime r uses: (L P entries (n, n), L W entries {form: (n, n)}, whole steps, within reach)."""
     K, L = _K_REPLAY, tb.P.shape[0]
     tau = jnp.maximum(jax.lax.stop_gradient(tau), 0.0)
     n_steps = jnp.floor(tau / tb.h[r])
@@ -322,7 +330,7 @@ def _entries(tb: _Tables, r, tau):
         d = rest % K
         rest = rest // K
         Pe.append(tb.P[lvl, r, d])
-        We.append(tb.W[lvl, r, d])
+        We.append({name: Wf[lvl, r, d] for name, Wf in tb.W.items()})
     return Pe, We, n_steps, ok  # lists over levels (a stack would be materialised under vmap)
 
 
@@ -335,12 +343,12 @@ def _horner(U, s):
 
 
 def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
-    """State after the segment from z, and its integrals (F,), given its table entries; tau
-    carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
+    """State after the segment from z, and its integrals {form: ()}, given its table entries;
+    tau carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
     s = jnp.maximum(tau, 0.0) - n_steps * tb.h[r]
-    ints = jnp.zeros(tb.Q.shape[1], z.dtype)
+    ints = {name: jnp.zeros((), z.dtype) for name in tb.Q}
     for lvl in range(len(Pe)):
-        ints = ints + _quad(We[lvl], z)
+        ints = {name: ints[name] + _quad(We[lvl][name], z) for name in ints}
         z = mv(Pe[lvl], z)
     # remainder: z(t) = sum_j U_j t^j on [0, s], its integrals by 8-point Gauss-Legendre (exact
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
@@ -351,13 +359,14 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
         V.append(V[-1] * tn)
     V = jnp.stack(V, axis=-1)  # (8, 13) powers, by products (pow is a libm call per entry)
     Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
-    QZ = jnp.sum(tb.Q[r][None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
-    ints = ints + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
+    for name, Qf in tb.Q.items():
+        QZ = jnp.sum(Qf[r][None] * Zn[:, None, :], axis=-1)  # (8, n)
+        ints[name] = ints[name] + 0.5 * s * jnp.sum(_GL_W * jnp.sum(QZ * Zn, axis=-1))
     return _horner(U, s), ints
 
 
 def _segment(tb: _Tables, r, z, tau):
-    """State after a segment of length tau >= 0 in regime r from z, its integrals (F,), and
+    """State after a segment of length tau >= 0 in regime r from z, its integrals {form: ()}, and
     whether tau is within the tables' reach. Branch-free and loop-free, so that it batches
     under vmap without broadcasting the tables."""
     Pe, We, n_steps, ok = _entries(tb, r, tau)
@@ -368,10 +377,6 @@ def _segment(tb: _Tables, r, z, tau):
 def _no_tangents(tree):
     """`tree` with every floating array behind `stop_gradient`."""
     return jax.tree_util.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x, tree)
-
-
-def _integrals_dict(ints):
-    return {name: ints[..., i] for i, name in enumerate(_FORMS)}
 
 
 class _SearchConsts(NamedTuple):
@@ -787,7 +792,6 @@ class Exact(AbstractRoute):
 
         L = self.table_levels
         tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), L)
-        n_forms = len(_FORMS)
 
         # the regime before each event and each segment's length, from the search (which fixed
         # the times); the table entries are read in their own loops (`propagator`,
@@ -903,16 +907,14 @@ class Exact(AbstractRoute):
             return _apply(tb, r, z, tau, Pe, We, jnp.where(ok, n_i, 0.0))[1]
 
         Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), tau_s, valid))
-        Iseg = jnp.where(valid[:, None], Iseg, 0.0)
         _, I_last, reach = _segment(tb, r_last, z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
-        seg_I = jnp.concatenate([Iseg, jnp.zeros((1, n_forms))])
-        seg_I = seg_I.at[n_ev].set(I_last)
+        quad = {name: jnp.concatenate([jnp.where(valid, Iseg[name], 0.0), jnp.zeros(1)]).at[n_ev].set(I_last[name])
+                for name in Iseg}
         seg_regime = jnp.concatenate([r0[None], jnp.where(valid, rto, r_last)])
         seg_t0 = jnp.concatenate([jnp.zeros((1,)), jnp.where(valid, te, jnp.inf)])
         seg_z0 = jnp.concatenate([z0[None], zp])
 
-        quad = _integrals_dict(seg_I)
         # energy removed at each event (restitution resets, clamped releases)
         Hm = sum(mechanical_energy(model, zm, rfrom))
         Hp = sum(mechanical_energy(model, zp, rto))
@@ -924,7 +926,7 @@ class Exact(AbstractRoute):
 
         def at(t, j):
             z, ints, ok = _segment(tb, seg_regime[j], seg_z0[j], t - seg_t0[j])
-            return z, _integrals_dict(ints), ok
+            return z, ints, ok
 
         zs, part, reach_ts = jax.vmap(at)(ts, j)
         t1, result = record(
