@@ -256,7 +256,7 @@ def optimise(
     # one compiled value-and-gradient of `fn` serves the roughness check, the line search's
     # start and the final value (each a separate compilation before: measured on scene 1's RMS
     # over 2 periods, optimise with 8 L-BFGS steps took 47 s before and 33 s after the first two)
-    vg_fn = jax.jit(jax.value_and_grad(fn))
+    vg_fn = _compiled_value_and_grad(fn)
     chk = None
     if on_rough != "ignore" and not getattr(fn, "_jd_smoothed", False):
         chk = _check_gradient(vg_fn, {n: float(params[n]) for n in names})
@@ -393,7 +393,23 @@ def check_gradient(fn, params: dict, rel_steps=(1e-3, 1e-4), rtol=0.05) -> Gradi
     then describes only the local wiggle. This compares the AD gradient with central differences
     at two relative steps; the gradient counts as informative when all three agree within `rtol`
     (relative to their largest magnitude). `worst` is the largest relative disagreement."""
-    return _check_gradient(jax.jit(jax.value_and_grad(fn)), params, rel_steps, rtol)
+    return _check_gradient(_compiled_value_and_grad(fn), params, rel_steps, rtol)
+
+
+def _compiled_value_and_grad(fn):
+    """`jax.jit(jax.value_and_grad(fn))`, one per `fn`, so that `check_gradient(fn, p)` then
+    `optimise(fn, p)` compile the objective's gradient once. It is kept as an attribute of `fn`
+    (a reference cycle the garbage collector frees with `fn`; a dictionary keyed weakly by `fn`
+    would hold its values' references to `fn` alive); a callable that takes no attributes gets a
+    fresh one each time."""
+    vg = getattr(fn, "_jd_value_and_grad", None)
+    if vg is None:
+        vg = jax.jit(jax.value_and_grad(fn))
+        try:
+            fn._jd_value_and_grad = vg
+        except (AttributeError, TypeError):
+            pass
+    return vg
 
 
 def _check_gradient(vg, params, rel_steps=(1e-3, 1e-4), rtol=0.05):

@@ -159,3 +159,20 @@ def test_cli_optimise_on_rough(tmp_path, run_cli, monkeypatch, mode):
         assert res["gradient_check"]["informative"] is False and res["gradient_check"]["worst"] == 1.4
     else:
         assert calls == [] and "warning" not in err and res["gradient_check"] is None
+
+
+def test_check_gradient_then_optimise_trace_the_objective_once():
+    """`check_gradient(fn, p)` and `optimise(fn, p)` share one compiled value-and-gradient of
+    `fn`: the objective is traced once for both (twice when each compiled its own)."""
+    traces = []
+
+    def fn(p):
+        traces.append(1)  # runs once per trace, not per call
+        return (p["a"] - 2.0) ** 2 + 0.5 * (p["b"] + 1.0) ** 2
+
+    chk = jd.check_gradient(fn, {"a": 0.5, "b": 0.0})
+    assert chk.informative
+    res = jd.optimise(fn, {"a": 0.5, "b": 0.0}, max_steps=30)
+    assert len(traces) == 1
+    # the shared function is the objective's own gradient: the optimum of the quadratic
+    assert abs(res.optimum["a"] - 2.0) < 1e-6 and abs(res.optimum["b"] + 1.0) < 1e-6  # L-BFGS gtol

@@ -420,6 +420,10 @@ def measure_targets(records, quick, log, tiny=False, exact_fn=None):
         cores = os.cpu_count() or 1
         if cores > 1:
             t["sweep_sharded"] = dict(sweep_throughput_child(n, cores), target=10_000)
+        # the gradient sweep: value and gradient with respect to (d, zeta1, x20) per member
+        t["sweep_grad"] = dict(sweep_throughput(n, grad=True), target=2_500)
+        if cores > 1:
+            t["sweep_grad_sharded"] = dict(sweep_throughput_child(n, cores, grad=True), target=2_500)
     # gradient cost ratio, exact and hybrid
     p = jd.get_params(sc, ["zeta1", "x20", "d"])
     import diffrax
@@ -495,32 +499,35 @@ def exact_vs_tuned_scipy(sc, best, bar, log, exact_fn=None, looser=None, rounds=
     return out
 
 
-def sweep_throughput(n, sharded=False):
+def sweep_throughput(n, sharded=False, grad=False):
     """Trajectories per second of an n-clearance sweep of scene 1 on the exact route (RMS
-    objective): one jitted vmap, or `jd.sweep` over every local device."""
+    objective): one jitted vmap, or `jd.sweep` over every local device. `grad`: each member's
+    value and gradient with respect to (d, zeta1, x20), zeta1 and x20 at the scene's values."""
     sc = jd.io.reference_scene()
-    d = np.linspace(0.5, 1.5, n) * float(sc.damper.d)
+    params = {"d": np.linspace(0.5, 1.5, n) * float(sc.damper.d)}
+    if grad:
+        params.update({k: np.full(n, float(v)) for k, v in jd.get_params(sc, ["zeta1", "x20"]).items()})
     f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
     if sharded:
-        run = lambda: jax.block_until_ready(jd.sweep(f, {"d": d}))  # noqa: E731
+        run = lambda: jax.block_until_ready(jd.sweep(f, params, grad=grad))  # noqa: E731
     else:
-        batch = jax.jit(jax.vmap(lambda x: f({"d": x})))
-        dj = jnp.asarray(d)
-        run = lambda: jax.block_until_ready(batch(dj))  # noqa: E731
+        batch = jax.jit(jax.vmap(jax.value_and_grad(f) if grad else f))
+        pj = {k: jnp.asarray(v) for k, v in params.items()}
+        run = lambda: jax.block_until_ready(batch(pj))  # noqa: E731
     _, tsw, csw = time_it(run, 3)
-    return dict(n=n, devices=len(jax.devices()) if sharded else 1, seconds=tsw, trajectories_per_s=n / tsw,
-                compile_s=csw)
+    return dict(n=n, devices=len(jax.devices()) if sharded else 1, grad=sorted(params) if grad else None,
+                seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw)
 
 
-def sweep_throughput_child(n, devices):
-    """`sweep_throughput(n, sharded=True)` in a child process with `devices` CPU devices."""
+def sweep_throughput_child(n, devices, grad=False):
+    """`sweep_throughput(n, sharded=True, grad=grad)` in a child process with `devices` CPU devices."""
     import subprocess
     import sys
 
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={devices}").strip()
     code = ("import json, jaxdamper as jd; jd.configure_xla_cpu(); from jaxdamper.paper import bench; "
-            f"print(json.dumps(bench.sweep_throughput({n}, sharded=True)))")
+            f"print(json.dumps(bench.sweep_throughput({n}, sharded=True, grad={grad})))")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
