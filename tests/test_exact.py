@@ -251,3 +251,31 @@ def test_chattering_restitution_raises_with_advice():
                      jd.InitialState(0.0, 1.0, 0.0, 1.0), t1=3.0)
     with pytest.raises(Exception, match="more than max_events=64 switching events"):
         jd.simulate(scene, jd.Exact(max_events=64))
+
+
+def test_entry_tangents_carry_the_gathers_derivative():
+    """`_entry_tangents(table, *index)` is zero with the tangent of `table[index]`: reading value-only
+    entries inside a loop and adding its slices gives the derivative of reading the table there,
+    in forward and reverse mode and under vmap (float64 round-off: the same products in another
+    order)."""
+    from jaxdamper._routes.exact import _entry_tangents
+
+    rng = np.random.default_rng(0)
+    lvl = jnp.asarray(np.broadcast_to(np.arange(3), (5, 3)))
+    digit = jnp.asarray(rng.integers(0, 4, (5, 3)))
+    w = jnp.asarray(rng.normal(size=(5, 3, 2, 2)))
+
+    def direct(theta):
+        table = jnp.sin(theta * jnp.arange(1.0, 3 * 4 * 4 + 1).reshape(3, 4, 2, 2))
+        return jax.lax.map(lambda a: jnp.sum(table[a[0], a[1]] ** 2 * a[2]), (lvl, digit, w)).sum()
+
+    def split(theta):
+        table = jnp.sin(theta * jnp.arange(1.0, 3 * 4 * 4 + 1).reshape(3, 4, 2, 2))
+        dt = _entry_tangents(table, lvl, digit)
+        sg = jax.lax.stop_gradient(table)
+        return jax.lax.map(lambda a: jnp.sum((sg[a[0], a[1]] + a[3]) ** 2 * a[2]), (lvl, digit, w, dt)).sum()
+
+    thetas = jnp.asarray([0.3, 0.7])
+    assert float(split(0.3)) == float(direct(0.3))
+    np.testing.assert_allclose(jax.jvp(split, (0.3,), (1.0,))[1], jax.jvp(direct, (0.3,), (1.0,))[1], rtol=1e-14)
+    np.testing.assert_allclose(jax.vmap(jax.grad(split))(thetas), jax.vmap(jax.grad(direct))(thetas), rtol=1e-14)

@@ -43,7 +43,9 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
 Integrals of quadratic forms (the RMS of $x_1$, dissipated energies, external work) are exact:
 over one step $h$, $\int_0^h e^{A^\top t} Q e^{A t} dt$ comes from one exponential of the block
 matrix $\begin{bmatrix}-A^\top & Q\\0 & A\end{bmatrix}h$ (Van Loan 1978); longer spans are
-sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre.
+sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre. Each form
+is its own array from the tables to the sums (`_forms`), so that a jitted metric computes only
+the forms it reads.
 
 Speed (this machine, 2 cores, scene 1: 20 periods, 134 switches): see the README's speed
 section for the committed work-precision run. What made the difference is all about XLA:CPU's
@@ -317,21 +319,71 @@ def _quad(Wf, z):
     return jnp.sum(Wf * (z[:, None] * z[None, :]), axis=(-1, -2))
 
 
-def _entries(tb: _Tables, r, tau):
-    """The table entries a segment of length tau (a value; no derivative flows here) in
-    regime r uses: (L P entries (n, n), L W entries {form: (n, n)}, whole steps, within reach)."""
+def _digits(tb: _Tables, r, tau):
+    """The base-K digits (L,) of a segment's length tau (a value; no derivative flows here) in
+    steps of regime r, its whole steps, and whether the tables reach that far."""
     K, L = _K_REPLAY, tb.P.shape[0]
     tau = jnp.maximum(jax.lax.stop_gradient(tau), 0.0)
     n_steps = jnp.floor(tau / tb.h[r])
     ok = n_steps < float(K) ** L
     rest = jnp.minimum(n_steps, float(K) ** L - 1).astype(jnp.int64)
-    Pe, We = [], []
-    for lvl in range(L):
-        d = rest % K
+    digits = []
+    for _ in range(L):
+        digits.append(rest % K)
         rest = rest // K
-        Pe.append(tb.P[lvl, r, d])
-        We.append({name: Wf[lvl, r, d] for name, Wf in tb.W.items()})
+    return jnp.stack(digits), n_steps, ok
+
+
+def _entries(tb: _Tables, r, tau):
+    """The table entries a segment of length tau (a value; no derivative flows here) in
+    regime r uses: (L P entries (n, n), L W entries {form: (n, n)}, whole steps, within reach)."""
+    digits, n_steps, ok = _digits(tb, r, tau)
+    Pe = [tb.P[lvl, r, digits[lvl]] for lvl in range(len(digits))]
+    We = [{name: Wf[lvl, r, digits[lvl]] for name, Wf in tb.W.items()} for lvl in range(len(digits))]
     return Pe, We, n_steps, ok  # lists over levels (a stack would be materialised under vmap)
+
+
+@jax.custom_jvp
+def _entry_tangents(table, *index):
+    """Zeros shaped like `table[index]`, whose tangent is the tangent of `table[index]`.
+
+    The replay's loops over segments read their table entries from value-only tables and add
+    these zeros (one slice per segment, a loop input), so that the derivative with respect to
+    the tables flows through one gather outside the loops. A gather inside a loop transposes to
+    a scatter into a zero table per iteration, added to the loop's running cotangent of the whole
+    table: under a sweep's vmap that was a full batch of tables per segment and level (scene 1's
+    value and gradient in (d, zeta1) took 122 ms a member in a 100-member vmap, against 2.4 ms
+    alone)."""
+    shape = jnp.broadcast_shapes(*(jnp.shape(i) for i in index)) + table.shape[len(index):]
+    return jnp.zeros(shape, table.dtype)
+
+
+@_entry_tangents.defjvp
+def _entry_tangents_jvp(primals, tangents):
+    table, *index = primals
+    return _entry_tangents(table, *index), tangents[0][tuple(index)]
+
+
+def _loop_tangents(tb: _Tables, r, digits):
+    """The tables' tangents at every segment's entries (`_entry_tangents`), for the replay's
+    loops: r (E,) the segments' regimes, digits (E, L) their lengths' digits."""
+    L = tb.P.shape[0]
+    index = (jnp.arange(L)[None, :], r[:, None], digits)  # each broadcast to (E, L)
+    return dict(P=_entry_tangents(tb.P, *index), W={name: _entry_tangents(Wf, *index) for name, Wf in tb.W.items()})
+
+
+def _loop_entries(tb: _Tables, r, digits, d):
+    """What one segment of the replay's loops reads of the tables: the values from the tables
+    behind `stop_gradient`, the derivatives from the segment's slice `d` of `_loop_tangents`.
+    (P entries [L of (n, n)], W entries [L of {form: (n, n)}], TP[r], {form: Q[r]}.) The small
+    per-regime tables TP and Q are read in the loop as they are: their tangents gathered outside
+    took a lone value_and_grad in (d, zeta1, x20) from 2.7 to 3.1 ms and changed a sweep's by
+    noise (*one-off*)."""
+    sg = jax.lax.stop_gradient
+    L = tb.P.shape[0]
+    Pe = [sg(tb.P)[lvl, r, digits[lvl]] + d["P"][lvl] for lvl in range(L)]
+    We = [{name: sg(Wf)[lvl, r, digits[lvl]] + d["W"][name][lvl] for name, Wf in tb.W.items()} for lvl in range(L)]
+    return Pe, We, tb.TP[r], {name: Qf[r] for name, Qf in tb.Q.items()}
 
 
 def _horner(U, s):
@@ -342,9 +394,12 @@ def _horner(U, s):
     return z
 
 
-def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
-    """State after the segment from z, and its integrals {form: ()}, given its table entries;
+def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
+    """State after the segment from z, and its integrals {form: ()}, given its table entries
+    (and the regime's Taylor table and forms, `TPr` and `Qr`, read from `tb` if not given);
     tau carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
+    TPr = tb.TP[r] if TPr is None else TPr
+    Qr = {name: Qf[r] for name, Qf in tb.Q.items()} if Qr is None else Qr
     s = jnp.maximum(tau, 0.0) - n_steps * tb.h[r]
     ints = {name: jnp.zeros((), z.dtype) for name in tb.Q}
     for lvl in range(len(Pe)):
@@ -352,15 +407,15 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps):
         z = mv(Pe[lvl], z)
     # remainder: z(t) = sum_j U_j t^j on [0, s], its integrals by 8-point Gauss-Legendre (exact
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
-    U = mv(tb.TP[r], z)  # (13, n)
+    U = mv(TPr, z)  # (13, n)
     tn = 0.5 * s * (1.0 + _GL_X)  # (8,)
     V = [jnp.ones_like(tn)]
     for _ in range(_TAYLOR_ORDER):
         V.append(V[-1] * tn)
     V = jnp.stack(V, axis=-1)  # (8, 13) powers, by products (pow is a libm call per entry)
     Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
-    for name, Qf in tb.Q.items():
-        QZ = jnp.sum(Qf[r][None] * Zn[:, None, :], axis=-1)  # (8, n)
+    for name, Qf in Qr.items():
+        QZ = jnp.sum(Qf[None] * Zn[:, None, :], axis=-1)  # (8, n)
         ints[name] = ints[name] + 0.5 * s * jnp.sum(_GL_W * jnp.sum(QZ * Zn, axis=-1))
     return _horner(U, s), ints
 
@@ -809,25 +864,28 @@ class Exact(AbstractRoute):
         # switching-time correction. A lax.map, not a vmap: a loop compiled whole reads each
         # segment's table entries in place, where a vmap would materialise them for every
         # segment (under a sweep's vmap, for every segment of every member: about 1.8 MB each)
+        # each segment's table digits, and the tables' derivatives at its entries (`_entry_tangents`)
+        digits, n_steps, reach = jax.vmap(lambda r, tau: _digits(tb, r, tau))(r_before, tau_s)
+        d_tables = _loop_tangents(tb, r_before, digits)
+
         def propagator(args):
-            r, tau = args
-            Pe, _, n_i, reach_i = _entries(tb, r, tau)  # (`integrals` reads them again)
+            r, tau, dig, n_i, d = args
+            Pe, _, TPr, _ = _loop_entries(tb, r, dig, d)  # (`integrals` reads them again)
             s = tau - n_i * tb.h[r]
-            R = tb.TP[r, -1]
+            R = TPr[-1]
             for jj in range(_TAYLOR_ORDER - 1, -1, -1):
-                R = R * s + tb.TP[r, jj]
+                R = R * s + TPr[jj]
             Phi = Pe[0]
             for lvl in range(1, len(Pe)):
                 Phi = mm(Pe[lvl], Phi)
-            return mm(R, Phi), reach_i
+            return mm(R, Phi)
 
-        Phi, reach = jax.lax.map(propagator, (r_before, tau_s))
+        Phi = jax.lax.map(propagator, (r_before, tau_s, digits, n_steps, d_tables))
 
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
-            t_s, g, p, ok, zm_search, Phi_i, reach_i = inp
+            t_s, g, p, ok, zm_search, Phi_i, reach_i, A, a, reset = inp
             tau = jnp.where(ok, t_s - t_prev, 0.0)
-            A = model.A[r_prev]
             # the state at the switch: its value is Phi z_prev; its derivative in the segment's
             # length (through the previous switch's time) is A z, added with a zero value
             zm = mv(Phi_i, z_prev)
@@ -839,7 +897,6 @@ class Exact(AbstractRoute):
             # every step of the scan does the (cheap, branch-free) work and the idle steps
             # beyond n_events are masked: a lax.cond here would, under vmap, broadcast the
             # tables to the batch at every step (jax turns a batched cond into a select)
-            a = model.pieces[r_prev, g, p]
             dz = mv(A, zm)
             ell, dell = jnp.sum(a * zm), jnp.sum(a * dz)
             use = ok & (dell != 0)
@@ -858,7 +915,7 @@ class Exact(AbstractRoute):
             zm = zm + dt * dz
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
             zm = jnp.where(ok, keep_value(zm_search, zm), zm)
-            zp = mv(model.reset[r_prev, g], zm)
+            zp = mv(reset, zm)
             rn = model.target[r_prev, g]
             new = (
                 jnp.where(ok, t_e, t_prev),
@@ -872,7 +929,11 @@ class Exact(AbstractRoute):
         # lax.cond (forward and backward): the cost follows n_events, not max_events. Its
         # operands are the carry and the chunk's own inputs, so under vmap (where the cond
         # becomes a select) nothing large is broadcast
-        xs = (T, Gd, Pc, valid, Zs, Phi, reach)
+        # the regime's matrix, the switching guard's piece and the reset at each event, gathered
+        # here rather than in the loop (where a gather's cotangent is a whole table per step;
+        # see `_entry_tangents`). The regime before event j is r_before[j] wherever j is an event
+        xs = (T, Gd, Pc, valid, Zs, Phi, reach, model.A[r_before], model.pieces[r_before, Gd, Pc],
+              model.reset[r_before, Gd])
         C = _CHUNK
         n_chunks = E // C
         xs_c = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks, C) + x.shape[1:]), xs)
@@ -902,11 +963,12 @@ class Exact(AbstractRoute):
         t_start = jnp.concatenate([jnp.zeros(1), te[:-1]])
 
         def integrals(args):
-            r, z, tau, tau_search, ok = args
-            Pe, We, n_i, _ = _entries(tb, r, tau_search)
-            return _apply(tb, r, z, tau, Pe, We, jnp.where(ok, n_i, 0.0))[1]
+            r, z, tau, dig, n_i, ok, d = args
+            Pe, We, TPr, Qr = _loop_entries(tb, r, dig, d)
+            return _apply(tb, r, z, tau, Pe, We, jnp.where(ok, n_i, 0.0), TPr, Qr)[1]
 
-        Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), tau_s, valid))
+        Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), digits, n_steps, valid,
+                                       d_tables))
         _, I_last, reach = _segment(tb, r_last, z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
         quad = {name: jnp.concatenate([jnp.where(valid, Iseg[name], 0.0), jnp.zeros(1)]).at[n_ev].set(I_last[name])
