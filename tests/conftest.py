@@ -15,9 +15,10 @@ with warnings.catch_warnings():
 # module runs whole on one worker, so that its tests share their compiled functions; the
 # notebooks, each its own kernel, run one per group. The groups go out longest first
 # (longest-processing-time order; xdist would otherwise order them by their number of tests) so
-# that two workers finish together. Measured on a full run on 2 cores in xdist's order (373 tests
-# in 1093 s, 2164 s of work): the modules below took 390, 230, 160, 400 (the six notebooks), 140,
-# 130 and 110 s, every other module under 95 s; in this order the suite took 969 s.
+# that two workers finish together. Measured on a full run on 2 cores in this order (378 tests in
+# 789 s, 1551 s of work): the modules below took 194, 158, 148, 248 (the six notebooks, 22 to 62
+# s each), 134, 117 and 111 s, every other module under 65 s. (The order was first set from a run
+# in xdist's own order: 373 tests in 1093 s, then 969 s in this order.)
 _LONG_FIRST = ("test_gradients.py", "test_periodic.py", "test_beam.py", "test_notebooks.py", "test_exact.py",
                "test_status.py", "test_singular.py")
 
