@@ -64,12 +64,16 @@ def test_hybrid_reverse_forward_and_exact_agree(ref1, exact_grad):
 
 
 def test_gradient_under_vmap_matches_loop(ref1):
-    g = jax.grad(lambda d: jd.objective_fn(ref1, "rms", jd.Exact())({"d": d}))
-    ds = jnp.array([0.04, 0.08, 0.16])
-    batched = jax.vmap(g)(ds)
+    """Each member's gradient in (d, zeta1) under vmap is its lone gradient. zeta1 sets the
+    replay's tables, so every member differentiates its own (`_routes.exact._entry_tangents`)."""
+    g = jax.jit(jax.grad(jd.objective_fn(ref1, "rms", jd.Exact())))
+    p = {"d": jnp.array([0.04, 0.08, 0.16]), "zeta1": jnp.array([0.08, 0.1, 0.13])}
+    batched = jax.vmap(g)(p)
+    loop = [g({k: v[i] for k, v in p.items()}) for i in range(3)]
     # batched and single XLA kernels round differently (~1e-16 per op); through four contacts
     # the gradients measured 6e-10 apart
-    np.testing.assert_allclose(np.asarray(batched), [float(g(d)) for d in ds], rtol=1e-8)
+    for k in p:
+        np.testing.assert_allclose(np.asarray(batched[k]), [float(x[k]) for x in loop], rtol=1e-8)
 
 
 def test_restitution_derivative_matches_eq27():

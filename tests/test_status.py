@@ -33,20 +33,14 @@ def test_sweep_with_failing_members_returns_their_status():
     ref_f = jd.objective_fn(SCENE, "rms")
     ref = np.array([float(ref_f({"d": d})) for d in DS])
     np.testing.assert_allclose(vals[~FAILS], ref[~FAILS], rtol=1e-12, atol=0)
-    # gradients in (d, zeta1): the same statuses, NaN where failed, the reverse-mode gradient
-    # elsewhere (zeta1 sets the replay's tables, whose derivatives a batch carries per member:
-    # `_routes.exact._entry_tangents`). Tolerance: batched and lone arithmetic differ at round-off,
-    # which the gradient's chain through 20-30 switches amplifies (measured 4e-14)
-    z1 = float(SCENE.damper.contact.zeta1)
-    (v, g), status_g = jd.sweep(f, {"d": DS, "zeta1": np.full(len(DS), z1)}, grad=True, throw=False)
+    # gradients: the same statuses, NaN where failed, the reverse-mode gradient elsewhere
+    (v, g), status_g = jd.sweep(f, {"d": DS}, grad=True, throw=False)
     assert status_g == status
-    for name in ("d", "zeta1"):
-        gn = np.asarray(g[name])
-        assert np.all(np.isnan(gn[FAILS])) and np.all(np.isfinite(gn[~FAILS]))
-    for k in np.flatnonzero(~FAILS)[[0, -1]]:
-        g_ref = jax.grad(ref_f)({"d": float(DS[k]), "zeta1": z1})
-        for name in ("d", "zeta1"):
-            np.testing.assert_allclose(float(g[name][k]), float(g_ref[name]), rtol=1e-9)
+    g = np.asarray(g["d"])
+    assert np.all(np.isnan(g[FAILS])) and np.all(np.isfinite(g[~FAILS]))
+    d_ok = float(DS[~FAILS][0])
+    g_ref = jax.grad(ref_f)({"d": d_ok})["d"]
+    np.testing.assert_allclose(g[~FAILS][0], float(g_ref), rtol=1e-9)
     # (the default, throw=True, aborts the batch as a single simulate raises:
     # test_simulate_status_and_throw; a third compilation of the batch is spared here)
     with pytest.raises(ValueError, match="needs an `fn` from jd.objective_fn"):
