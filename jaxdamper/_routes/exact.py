@@ -858,16 +858,16 @@ class Exact(AbstractRoute):
         T_prev = jnp.concatenate([jnp.zeros(1), T[:-1]])
         tau_s = jnp.where(valid, T - T_prev, 0.0)
 
+        # each segment's table digits, and the tables' derivatives at its entries (`_entry_tangents`)
+        digits, n_steps, reach = jax.vmap(lambda r, tau: _digits(tb, r, tau))(r_before, tau_s)
+        d_tables = _loop_tangents(tb, r_before, digits)
+
         # each segment's propagator, for all segments before the sequential scan: Phi_j =
         # e^{A s_j} prod_l P_{l, d_l}, the Taylor remainder e^{A s} as a matrix polynomial. The
         # scan below then carries only the state (one matrix-vector product per event) and the
         # switching-time correction. A lax.map, not a vmap: a loop compiled whole reads each
         # segment's table entries in place, where a vmap would materialise them for every
         # segment (under a sweep's vmap, for every segment of every member: about 1.8 MB each)
-        # each segment's table digits, and the tables' derivatives at its entries (`_entry_tangents`)
-        digits, n_steps, reach = jax.vmap(lambda r, tau: _digits(tb, r, tau))(r_before, tau_s)
-        d_tables = _loop_tangents(tb, r_before, digits)
-
         def propagator(args):
             r, tau, dig, n_i, d = args
             Pe, _, TPr, _ = _loop_entries(tb, r, dig, d)  # (`integrals` reads them again)
