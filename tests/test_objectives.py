@@ -175,4 +175,6 @@ def test_check_gradient_then_optimise_trace_the_objective_once():
     res = jd.optimise(fn, {"a": 0.5, "b": 0.0}, max_steps=30)
     assert len(traces) == 1
     # the shared function is the objective's own gradient: the optimum of the quadratic
-    assert abs(res.optimum["a"] - 2.0) < 1e-6 and abs(res.optimum["b"] + 1.0) < 1e-6  # L-BFGS gtol
+    # L-BFGS stops at gtol=1e-12 (gradient norm) or xtol=1e-11 (relative step): on this quadratic both
+    # leave the optimum far closer than the 1e-6 asserted
+    assert abs(res.optimum["a"] - 2.0) < 1e-6 and abs(res.optimum["b"] + 1.0) < 1e-6
