@@ -98,6 +98,55 @@ def test_exact_route_sizes_its_tables():
         jd.Exact(levels=9)
 
 
+def test_tables_are_sized_under_a_trace():
+    """Under jit, `levels_for` sizes the tables where the fastest regime's step depends on no
+    traced value (d or x20 traced: the concrete scene's levels) and gives None (6 levels) where
+    it does (zeta1, omega1, mu). `_reads_any`, the dependency walk behind it, counts a value as
+    read even where a `where` selects it away."""
+    import jax.numpy as jnp
+
+    from jaxdamper._routes.exact import _reads_any, levels_for
+
+    seen = {}
+    for names in (["d"], ["x20", "d"], ["zeta1"], ["omega1"], ["mu"]):
+        def f(p, names=tuple(names)):
+            seen[names] = levels_for(jd.set_params(SCENE, p))
+            return 0.0
+
+        jax.make_jaxpr(f)(jd.get_params(SCENE, names))
+    L = levels_for(SCENE)
+    assert L is not None
+    assert seen == {("d",): L, ("x20", "d"): L, ("zeta1",): None, ("omega1",): None, ("mu",): None}
+
+    def g(t):
+        a, b, c = t
+        return a * 2.0 + jnp.where(c > 0, 1.0, b)
+
+    tree = (1.0, 2.0, 3.0)
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    assert _reads_any(g, treedef, leaves, [True, False, False])
+    assert _reads_any(g, treedef, leaves, [False, True, False])  # selected away, still read
+    assert not _reads_any(lambda t: t[0] * 2.0, treedef, leaves, [False, True, True])
+
+
+def test_replay_chunks_run_where_any_member_needs_them():
+    """`_any_member`, the replay's chunk predicate: a lone flag is itself; under vmap it is
+    whether any member's flag is set, for all members alike, so that the chunk's `lax.cond`
+    stays a branch instead of running both sides for every member."""
+    import jax.numpy as jnp
+
+    from jaxdamper._routes.exact import _any_member
+
+    assert bool(_any_member(jnp.asarray(True))) and not bool(_any_member(jnp.asarray(False)))
+    assert jax.vmap(_any_member)(jnp.asarray([False, True, False])).tolist() == [True, True, True]
+    assert jax.vmap(_any_member)(jnp.asarray([False, False])).tolist() == [False, False]
+    out = jax.vmap(lambda f: jax.lax.cond(_any_member(f), lambda: 1.0, lambda: 0.0))(jnp.asarray([False, True]))
+    assert out.tolist() == [1.0, 1.0]
+    jaxpr = jax.make_jaxpr(jax.vmap(lambda f: jax.lax.cond(_any_member(f), lambda: 1.0, lambda: 0.0)))(
+        jnp.asarray([False, True]))
+    assert "cond[" in str(jaxpr) and "select_n" not in str(jaxpr)
+
+
 def test_cli_sweep(tmp_path, capsys):
     """`jaxdamper sweep`: one array per varied parameter (C order for two), one named after the
     metric, `gradient` with --grad, `status` per member ("ok" or the failure), null for NaN;

@@ -21,7 +21,8 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
    switch, per block) would run each switch at the pace of the slowest member (*one-off* A/B,
    scene 1's 200-clearance vmap: the search took 1.72 ms a member that way and takes 0.64 ms;
    `python experiments/sweep_memory.py` measures whole sweeps).
-2. **Replay** (differentiable, a fixed-length, branch-free `lax.scan` over `max_events`). Each
+2. **Replay** (differentiable, a `lax.scan` over chunks of `max_events`' slots, each chunk
+   branch-free inside and skipped whole past the last switch). Each
    segment is propagated from the previous switch through per-trajectory tables (`_replay_tables`:
    $e^{A k 32^l h}$ for base-32 digits $k$ of the segment's length in steps $h$, and a Taylor
    remainder), and the switching time carries one Newton step's tangent,
@@ -30,11 +31,11 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
    implicit-function-theorem one, $dt_e/d\theta = -(\partial\ell/\partial\theta)/\dot\ell$,
    chained through the resets. What the replay checks is its state at each switch against the
    search's, to `_CONSISTENT` of the state.
-   Only the state is sequential: each segment's propagator $\Phi_j$ (its table entries times
-   the Taylor remainder, as one matrix) is formed before the scan, the scan carries
-   $z \leftarrow R_j(\Phi_j z)$ with the time correction, and the segments' integrals are
-   evaluated after it, from the start states and lengths the scan returns (which carry the
-   derivatives). Keeping the integrals out of the scan halved the cost of a vmapped sweep (3.1
+   Only the state is sequential: in each chunk, each segment's propagator $\Phi_j$ (its table
+   entries times the Taylor remainder, as one matrix) is formed before the chunk's events, a
+   scan carries $z \leftarrow R_j(\Phi_j z)$ with the time correction, and the segments'
+   integrals are evaluated after it, from the start states and lengths it returns (which carry
+   the derivatives). Keeping the integrals out of the scan halved the cost of a vmapped sweep (3.1
    to 1.9 ms per trajectory, 200 clearances); forming propagators and integrals in `lax.map`
    loops rather than vmaps over the segments, so that no segment's table entries are
    materialised, took a lone trajectory from 2.5 to 2.0 ms and a 1000-clearance vmap from 409
@@ -68,6 +69,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.extend.core import Literal
 
 from .._contact import KelvinVoigt, is_piecewise_linear
 from .._linalg import expm, mm, mv
@@ -208,6 +210,19 @@ _DEFAULT_EVENTS = 256
 def _buffer_size(max_events):
     """Event buffers hold a whole number of replay chunks."""
     return -(-max_events // _CHUNK) * _CHUNK
+
+
+@jax.custom_batching.custom_vmap
+def _any_member(flag):
+    """`flag` (a boolean scalar); under vmap, whether any member's is set, unbatched. As a
+    `lax.cond`'s predicate it keeps the cond a branch under vmap (one batched branch for all
+    members) where jax would otherwise compute both branches for every member and select."""
+    return flag
+
+
+@_any_member.def_vmap
+def _any_member_vmap(axis_size, in_batched, flag):
+    return jnp.any(flag), False
 
 
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
@@ -865,9 +880,9 @@ class Exact(AbstractRoute):
         digits, n_steps, seg_reach = jax.vmap(lambda r, tau: _digits(tb, r, tau))(r_before, tau_s)
         d_tables = _loop_tangents(tb, r_before, digits)
 
-        # each segment's propagator, for all segments before the sequential scan: Phi_j =
+        # each segment's propagator, for a chunk's segments before its sequential scan: Phi_j =
         # e^{A s_j} prod_l P_{l, d_l}, the Taylor remainder e^{A s} as a matrix polynomial. The
-        # scan below then carries only the state (one matrix-vector product per event) and the
+        # scan then carries only the state (one matrix-vector product per event) and the
         # switching-time correction. A lax.map, not a vmap: a loop compiled whole reads each
         # segment's table entries in place, where a vmap would materialise them for every
         # segment (under a sweep's vmap, for every segment of every member: about 1.8 MB each)
@@ -882,8 +897,6 @@ class Exact(AbstractRoute):
             for lvl in range(1, len(Pe)):
                 Phi = mm(Pe[lvl], Phi)
             return mm(R, Phi)
-
-        Phi = jax.lax.map(propagator, (r_before, tau_s, digits, n_steps, d_tables))
 
         def step(carry, inp):
             t_prev, z_prev, r_prev = carry
@@ -928,50 +941,67 @@ class Exact(AbstractRoute):
             return new, (t_e, zm, zp, r_prev, rn, consistent | ~ok, reach_i | ~ok)
 
         z0 = model.z0
-        # the scan runs over chunks of _CHUNK events, and a chunk with no event is skipped by a
-        # lax.cond (forward and backward): the cost follows n_events, not max_events. Its
-        # operands are the carry and the chunk's own inputs, so under vmap (where the cond
-        # becomes a select) nothing large is broadcast
+        # the replay runs over chunks of _CHUNK events; a chunk forms its propagators, runs its
+        # events and integrates its segments, and a chunk with no event is skipped by a
+        # lax.cond (forward and backward), so that the cost follows n_events, not max_events.
+        # Under vmap the cond stays a branch (`_any_member`): a chunk runs where any member has
+        # an event in it (the members without are masked, as a lone trajectory's idle slots
+        # are), where a batched predicate would run both branches for every member. The chunk
+        # is rematerialised in reverse mode (`jax.checkpoint`): a skipped chunk would otherwise
+        # write zeros for every residual of a run one. Scene 1 (134 switches), against the
+        # propagators and integrals as loops over all slots (*one-off* A/B, one process):
+        # forward 1.00 -> 0.94 ms at 256 slots and 1.58 -> 1.02 ms at 1024, value and
+        # gradient 1.55 -> 1.39 and 4.64 -> 1.68 ms (136 slots: 1.20 -> 1.30 ms); a
+        # 200-clearance sweep 1460 -> 1787/s one at a time and 1169 -> 1403/s as one vmap,
+        # with gradients in (d, zeta1, x20) 305 -> 379/s and 140 -> 174/s
         # the regime's matrix, the switching guard's piece and the reset at each event, gathered
         # here rather than in the loop (where a gather's cotangent is a whole table per step;
         # see `_entry_tangents`). The regime before event j is r_before[j] wherever j is an event
-        xs = (T, Gd, Pc, valid, Zs, Phi, seg_reach, model.A[r_before], model.pieces[r_before, Gd, Pc],
+        xs = (T, Gd, Pc, valid, Zs, seg_reach, model.A[r_before], model.pieces[r_before, Gd, Pc],
               model.reset[r_before, Gd])
+        segs = (r_before, tau_s, digits, n_steps, d_tables)  # what the propagators and integrals read
         C = _CHUNK
         n_chunks = E // C
-        xs_c = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks, C) + x.shape[1:]), xs)
-
-        def chunk(carry, xc):
-            def run_chunk(carry):
-                return jax.lax.scan(step, carry, xc)
-
-            def skip(carry):
-                # what idle steps give: no time passes, the state and regime stay, and
-                # consistency holds (they are masked downstream anyway)
-                _, ys = jax.eval_shape(run_chunk, carry)
-                t_, z_, r_ = carry
-                zz = jnp.broadcast_to(z_, (C,) + z_.shape)
-                rr = jnp.broadcast_to(r_, (C,))
-                fill = (jnp.broadcast_to(t_, (C,)), zz, zz, rr, rr, jnp.ones((C,), bool), jnp.ones((C,), bool))
-                return carry, tuple(f.astype(a.dtype) for f, a in zip(fill, ys))
-
-            return jax.lax.cond(xc[3][0], run_chunk, skip, carry)
-
-        (t_last, z_last, r_last), ys_c = jax.lax.scan(chunk, (jnp.zeros(()), z0, r0), xs_c)
-        te, zm, zp, rfrom, rto, consistent, reach_seg = jax.tree_util.tree_map(
-            lambda y: y.reshape((E,) + y.shape[2:]), ys_c)
-        # the segments' integrals, after the scan, from their start states and lengths (which
-        # carry the derivatives through the switches): segment j starts at event j-1 (or t = 0)
-        z_start = jnp.concatenate([z0[None], zp[:-1]])
-        t_start = jnp.concatenate([jnp.zeros(1), te[:-1]])
+        xs_c = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks, C) + x.shape[1:]), (xs, segs))
 
         def integrals(args):
             r, z, tau, dig, n_i, ok, d = args
             Pe, We, TPr, Qr = _loop_entries(tb, r, dig, d)
             return _apply(tb, r, z, tau, Pe, We, jnp.where(ok, n_i, 0.0), TPr, Qr)[1]
 
-        Iseg = jax.lax.map(integrals, (r_before, z_start, jnp.where(valid, te - t_start, 0.0), digits, n_steps, valid,
-                                       d_tables))
+        def chunk(carry, xc):
+            (T_c, Gd_c, Pc_c, valid_c, Zs_c, reach_c, A_c, a_c, reset_c), (r_c, tau_c, dig_c, n_c, d_c) = xc
+
+            def run_chunk(carry):
+                # the chunk's propagators, its events in sequence, then its segments' integrals
+                # from their start states and lengths (which carry the derivatives through the
+                # switches): segment j starts at event j-1 (the chunk's first, at the carry)
+                Phi = jax.lax.map(propagator, (r_c, tau_c, dig_c, n_c, d_c))
+                new, ys = jax.lax.scan(step, carry, (T_c, Gd_c, Pc_c, valid_c, Zs_c, Phi, reach_c, A_c, a_c, reset_c))
+                te_c, zp_c = ys[0], ys[2]
+                z_start = jnp.concatenate([carry[1][None], zp_c[:-1]])
+                t_start = jnp.concatenate([carry[0][None], te_c[:-1]])
+                ints = jax.lax.map(integrals, (r_c, z_start, jnp.where(valid_c, te_c - t_start, 0.0), dig_c, n_c,
+                                               valid_c, d_c))
+                return new, (ys, ints)
+
+            def skip(carry):
+                # what idle steps give: no time passes, the state and regime stay, consistency
+                # holds, no integral (all masked downstream anyway); in `run_chunk`'s dtypes,
+                # written out so that the chunk is traced once
+                t_, z_, r_ = carry
+                zz = jnp.broadcast_to(z_, (C,) + z_.shape)
+                rr = jnp.broadcast_to(r_, (C,))
+                ys = (jnp.broadcast_to(t_, (C,)), zz, zz, rr, rr, jnp.ones((C,), bool), jnp.ones((C,), bool))
+                return carry, (ys, {name: jnp.zeros((C,), t_.dtype) for name in tb.Q})
+
+            return jax.lax.cond(_any_member(valid_c[0]), run_chunk, skip, carry)
+
+        (t_last, z_last, r_last), (ys_c, I_c) = jax.lax.scan(jax.checkpoint(chunk, prevent_cse=False),
+                                                             (jnp.zeros(()), z0, r0), xs_c)
+        flat = lambda y: y.reshape((E,) + y.shape[2:])  # noqa: E731
+        te, zm, zp, rfrom, rto, consistent, reach_seg = jax.tree_util.tree_map(flat, ys_c)
+        Iseg = jax.tree_util.tree_map(flat, I_c)
         _, I_last, last_reach = _segment(tb, r_last, z_last, t1 - t_last)
         # segment j runs from start j (t=0 or event j-1) to event j (or t1)
         quad = {name: jnp.concatenate([jnp.where(valid, Iseg[name], 0.0), jnp.zeros(1)]).at[n_ev].set(I_last[name])
@@ -1047,6 +1077,19 @@ def _min_step(scene):
 _min_step_jit = eqx.filter_jit(_min_step)
 
 
+def _reads_any(fn, treedef, leaves, which) -> bool:
+    """Whether `fn(tree)` (tree = `treedef` of `leaves`) reads any of the leaves flagged in
+    `which`: a walk over `fn`'s jaxpr that marks every equation with a marked input (so a
+    value selected away by `where` still counts as read: the answer errs towards True)."""
+    closed = jax.make_jaxpr(lambda *xs: fn(jax.tree_util.tree_unflatten(treedef, xs)))(*leaves)
+    jaxpr = closed.jaxpr
+    marked = {v for v, w in zip(jaxpr.invars, which) if w}
+    for eqn in jaxpr.eqns:
+        if any(not isinstance(v, Literal) and v in marked for v in eqn.invars):
+            marked.update(eqn.outvars)
+    return any(not isinstance(v, Literal) and v in marked for v in jaxpr.outvars)
+
+
 def levels_for(scene, t1=None) -> int | None:
     """The fewest replay-table levels that reach a segment as long as `t1` (default the scene's
     horizon) in the scene's fastest regime: the smallest L with 32^L > t1/h_min, rounded up to 4,
@@ -1055,15 +1098,24 @@ def levels_for(scene, t1=None) -> int | None:
     zeta1 0.5, over 2 periods 1.1e6). None where the horizon or a regime's parameters are traced
     (under jit), so that they cannot be read."""
     t1 = scene.t1 if t1 is None else t1
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene)):
-        # under a trace (once per compilation): what does not depend on a traced value is
-        # computed on the spot (a sweep over d still sizes its tables)
+    if isinstance(t1, jax.core.Tracer):
+        return None
+    leaves, treedef = jax.tree_util.tree_flatten(scene)
+    traced = [isinstance(x, jax.core.Tracer) for x in leaves]
+    if any(traced):
+        # under a trace (once per compilation): the step is computed where it depends on no
+        # traced value (a sweep over d still sizes its tables), by the jitted function on the
+        # concrete leaves with zeros for the traced ones, which it does not read
+        # (`_reads_any`). Computing it op by op here instead (`jax.ensure_compile_time_eval`)
+        # dispatched a hundred small eager computations: 1.25 s of the first call of scene
+        # 1's RMS objective in (zeta1, x20, d), whose whole trace took 3.0 s
+        if _reads_any(_min_step, treedef, leaves, traced):
+            return None
+        leaves = [np.zeros(x.aval.shape, x.aval.dtype) if t else x for x, t in zip(leaves, traced)]
         with jax.ensure_compile_time_eval():
-            h = _min_step(scene)
+            h = _min_step_jit(jax.tree_util.tree_unflatten(treedef, leaves))
     else:
         h = _min_step_jit(scene)  # (one small compilation per kind of scene; eagerly ~11 ms a call)
-    if isinstance(h, jax.core.Tracer) or isinstance(t1, jax.core.Tracer):
-        return None
     steps = float(t1) / float(h)
     if not math.isfinite(steps):
         return None
