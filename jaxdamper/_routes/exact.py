@@ -96,6 +96,24 @@ _CONSISTENT = 1e-6  # largest disagreement of the replay's state at a switch wit
 # stability map (clamped contacts, 2 periods) up to 7e-10 at omega1/omega = 1e4 and 1.5e-8 at 1e5
 
 
+def _take(x, *index):
+    """`x[index]` for scalar integer indices in range (never negative): one `dynamic_slice`.
+    jnp's indexing adds a test and a select per index for negative ones, operations that a
+    gradient's trace then linearises one by one; with this helper at the route's hot indexing
+    sites, the trace of scene 1's value_and_grad took 3.1 s where it took 4.6 (*one-off*)."""
+    k = len(index)
+    starts = tuple(jnp.asarray(i, jnp.int64) for i in index) + (jnp.zeros((), jnp.int64),) * (x.ndim - k)
+    out = jax.lax.dynamic_slice(x, starts, (1,) * k + x.shape[k:], allow_negative_indices=False)
+    return out.reshape(x.shape[k:])
+
+
+def _put(x, i, v):
+    """`x.at[i].set(v)` for a scalar index in range (never negative; see `_take`)."""
+    starts = (jnp.asarray(i, jnp.int64),) + (jnp.zeros((), jnp.int64),) * (x.ndim - 1)
+    v = jnp.asarray(v, x.dtype).reshape((1,) + x.shape[1:])
+    return jax.lax.dynamic_update_slice(x, v, starts, allow_negative_indices=False)
+
+
 def _grid_steps(model: LinearModel, scene, n_grid):
     """Grid step per regime: 1/n_grid of the shortest period present in that regime."""
     w = model.omega_max
@@ -339,7 +357,7 @@ def _digits(tb: _Tables, r, tau):
     steps of regime r, its whole steps, and whether the tables reach that far."""
     K, L = _K_REPLAY, tb.P.shape[0]
     tau = jnp.maximum(jax.lax.stop_gradient(tau), 0.0)
-    n_steps = jnp.floor(tau / tb.h[r])
+    n_steps = jnp.floor(tau / _take(tb.h, r))
     ok = n_steps < float(K) ** L
     rest = jnp.minimum(n_steps, float(K) ** L - 1).astype(jnp.int64)
     digits = []
@@ -353,8 +371,8 @@ def _entries(tb: _Tables, r, tau):
     """The table entries a segment of length tau (a value; no derivative flows here) in
     regime r uses: (L P entries (n, n), L W entries {form: (n, n)}, whole steps, within reach)."""
     digits, n_steps, ok = _digits(tb, r, tau)
-    Pe = [tb.P[lvl, r, digits[lvl]] for lvl in range(len(digits))]
-    We = [{name: Wf[lvl, r, digits[lvl]] for name, Wf in tb.W.items()} for lvl in range(len(digits))]
+    Pe = [_take(tb.P, lvl, r, digits[lvl]) for lvl in range(len(digits))]
+    We = [{name: _take(Wf, lvl, r, digits[lvl]) for name, Wf in tb.W.items()} for lvl in range(len(digits))]
     return Pe, We, n_steps, ok  # lists over levels (a stack would be materialised under vmap)
 
 
@@ -396,9 +414,10 @@ def _loop_entries(tb: _Tables, r, digits, d):
     noise (*one-off*)."""
     sg = jax.lax.stop_gradient
     L = tb.P.shape[0]
-    Pe = [sg(tb.P)[lvl, r, digits[lvl]] + d["P"][lvl] for lvl in range(L)]
-    We = [{name: sg(Wf)[lvl, r, digits[lvl]] + d["W"][name][lvl] for name, Wf in tb.W.items()} for lvl in range(L)]
-    return Pe, We, tb.TP[r], {name: Qf[r] for name, Qf in tb.Q.items()}
+    Pe = [_take(sg(tb.P), lvl, r, digits[lvl]) + d["P"][lvl] for lvl in range(L)]
+    We = [{name: _take(sg(Wf), lvl, r, digits[lvl]) + d["W"][name][lvl] for name, Wf in tb.W.items()}
+          for lvl in range(L)]
+    return Pe, We, _take(tb.TP, r), {name: _take(Qf, r) for name, Qf in tb.Q.items()}
 
 
 def _horner(U, s):
@@ -413,9 +432,9 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
     """State after the segment from z, and its integrals {form: ()}, given its table entries
     (and the regime's Taylor table and forms, `TPr` and `Qr`, read from `tb` if not given);
     tau carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
-    TPr = tb.TP[r] if TPr is None else TPr
-    Qr = {name: Qf[r] for name, Qf in tb.Q.items()} if Qr is None else Qr
-    s = jnp.maximum(tau, 0.0) - n_steps * tb.h[r]
+    TPr = _take(tb.TP, r) if TPr is None else TPr
+    Qr = {name: _take(Qf, r) for name, Qf in tb.Q.items()} if Qr is None else Qr
+    s = jnp.maximum(tau, 0.0) - n_steps * _take(tb.h, r)
     ints = {name: jnp.zeros((), z.dtype) for name in tb.Q}
     for lvl in range(len(Pe)):
         ints = {name: ints[name] + _quad(We[lvl][name], z) for name in ints}
@@ -629,7 +648,7 @@ class Exact(AbstractRoute):
             model, dts, P, TP, GC, GD, t1 = consts
 
             def next_event_parts(r):
-                dt = dts[r]
+                dt = _take(dts, r)
 
                 def ell_at(g, s, C):
                     """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
@@ -637,7 +656,7 @@ class Exact(AbstractRoute):
                     vals, dvals, ddvals, d3vals = _poly3(C, s)
                     k = (vals[1] < vals[0]).astype(jnp.int64)
                     pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
-                    sg = model.sign[r, g]
+                    sg = _take(model.sign, r, g)
                     return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), sg * pick(d3vals), k
 
                 def refine(g, C, h, a, b, da, db, kind):
@@ -682,9 +701,9 @@ class Exact(AbstractRoute):
                 def scan_block(tc, zc, first):
                     """The first flagged interval of the block from grid state zc at time tc: whether
                     there is one, what refine needs of it, and the block's end."""
-                    Z = mv(P[r], zc)  # (K+1, n)
+                    Z = mv(_take(P, r), zc)  # (K+1, n)
                     tk = tc + ks * dt
-                    ell, dell, ddell = _guard_values(GD[r], model.sign[r], Z)
+                    ell, dell, ddell = _guard_values(_take(GD, r), _take(model.sign, r), Z)
                     a, b = ell[:-1], ell[1:]
                     da, db = dell[:-1], dell[1:]
                     curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
@@ -699,7 +718,7 @@ class Exact(AbstractRoute):
                     kind = jnp.where(
                         immediate, 2, jnp.where(excursion, 3, jnp.where(cross, 0, 1))
                     )
-                    flag = (cross | graze | immediate | excursion) & model.valid[r][None, :]
+                    flag = (cross | graze | immediate | excursion) & _take(model.valid, r)[None, :]
                     flag = flag & (tk[:-1, None] < t1)
                     # the first flagged interval as a min-reduction (XLA:CPU's argmax, a
                     # reduction over (value, index) pairs, cost 0.2 ms an iteration in a
@@ -707,8 +726,8 @@ class Exact(AbstractRoute):
                     first_k = jnp.min(jnp.where(jnp.any(flag, axis=1), jnp.arange(K), K))
                     found = first_k < K
                     kstar = jnp.minimum(first_k, K - 1)
-                    at_k = (Z[kstar], a[kstar], b[kstar], da[kstar], db[kstar], kind[kstar], flag[kstar], tk[kstar],
-                            tk[kstar + 1], Z[kstar + 1])
+                    at_k = tuple(_take(x, kstar) for x in (Z, a, b, da, db, kind, flag, tk)) + (
+                        _take(tk, kstar + 1), _take(Z, kstar + 1))
                     return found, at_k, tk[K], Z[K]
 
                 def refine_one(r, at_k, held):
@@ -717,10 +736,11 @@ class Exact(AbstractRoute):
                     guard and its active piece."""
                     z_a, a_k, b_k, da_k, db_k, kind_k, flag_k = at_k[:7]
                     g = jnp.where(held | ~flag_k[0], 1, 0)
-                    C = jnp.sum(GC[r, g] * z_a, axis=-1)  # (2 pieces, 13)
-                    root, piece = refine(g, C, dt, a_k[g], b_k[g], da_k[g], db_k[g],
-                                         jnp.where(flag_k[g], kind_k[g], -1))
-                    return jnp.where(flag_k[g], root, jnp.inf), g, piece
+                    C = jnp.sum(_take(GC, r, g) * z_a, axis=-1)  # (2 pieces, 13)
+                    flag_g = _take(flag_k, g)
+                    root, piece = refine(g, C, dt, _take(a_k, g), _take(b_k, g), _take(da_k, g), _take(db_k, g),
+                                         jnp.where(flag_g, _take(kind_k, g), -1))
+                    return jnp.where(flag_g, root, jnp.inf), g, piece
 
                 return scan_block, refine_one
 
@@ -765,20 +785,20 @@ class Exact(AbstractRoute):
                 s_ev = jnp.where(hit, root, 0.0)
 
                 def taylor(z_a, s):
-                    return _horner(mv(TP[r], z_a), s)
+                    return _horner(mv(_take(TP, r), z_a), s)
 
                 if batched:
                     zm = taylor(at_k[0], s_ev)
                 else:  # (where there is no switch, zm is not used)
                     zm = jax.lax.cond(hit, taylor, lambda z_a, s: jnp.zeros_like(z_a), at_k[0], s_ev)
-                zp = mv(model.reset[r, g], zm)
+                zp = mv(_take(model.reset, r, g), zm)
                 # the buffers change in one slot, and only at a switch (no select of whole
                 # buffers: under vmap that cost more than the search itself)
                 i = jnp.minimum(c.i, E - 1)
-                T = c.T.at[i].set(jnp.where(hit, t_ev, c.T[i]))
-                Gd = c.Gd.at[i].set(jnp.where(hit, g, c.Gd[i]))
-                Pc = c.Pc.at[i].set(jnp.where(hit, p, c.Pc[i]))
-                Zs = c.Zs.at[i].set(jnp.where(hit, zm, c.Zs[i]))
+                T = _put(c.T, i, jnp.where(hit, t_ev, _take(c.T, i)))
+                Gd = _put(c.Gd, i, jnp.where(hit, g, _take(c.Gd, i)))
+                Pc = _put(c.Pc, i, jnp.where(hit, p, _take(c.Pc, i)))
+                Zs = _put(c.Zs, i, jnp.where(hit, zm, _take(c.Zs, i)))
                 # where to go on: from the switch (a new regime, its first block), after the
                 # flagged interval that held none, or after the block; done once past t1 with
                 # nothing found
@@ -790,7 +810,7 @@ class Exact(AbstractRoute):
                     i=c.i + hit.astype(c.i.dtype),
                     t=jnp.where(move, t_next, c.t),
                     z=jnp.where(move, z_next, c.z),
-                    r=jnp.where(hit, model.target[r, g], r),
+                    r=jnp.where(hit, _take(model.target, r, g), r),
                     first=jnp.where(move, hit, c.first),
                     done=jnp.where(move, done, c.done),
                     held=jnp.where(go, hold, c.held),
@@ -870,7 +890,7 @@ class Exact(AbstractRoute):
         # the times); the table entries are read in their own loops (`propagator`,
         # `integrals`), not in the sequential scan, which carries only the state
         def regimes(r, g):
-            return model.target[r, g], r
+            return _take(model.target, r, g), r
 
         _, r_before = jax.lax.scan(regimes, r0, Gd)
         T_prev = jnp.concatenate([jnp.zeros(1), T[:-1]])
@@ -889,7 +909,7 @@ class Exact(AbstractRoute):
         def propagator(args):
             r, tau, dig, n_i, d = args
             Pe, _, TPr, _ = _loop_entries(tb, r, dig, d)  # (`integrals` reads them again)
-            s = tau - n_i * tb.h[r]
+            s = tau - n_i * _take(tb.h, r)
             R = TPr[-1]
             for jj in range(_TAYLOR_ORDER - 1, -1, -1):
                 R = R * s + TPr[jj]
@@ -932,7 +952,7 @@ class Exact(AbstractRoute):
             t_e = jnp.where(ok, keep_value(t_s, t_prev + tau + dt), t_prev)
             zm = jnp.where(ok, keep_value(zm_search, zm), zm)
             zp = mv(reset, zm)
-            rn = model.target[r_prev, g]
+            rn = _take(model.target, r_prev, g)
             new = (
                 jnp.where(ok, t_e, t_prev),
                 jnp.where(ok, zp, z_prev),
@@ -1020,7 +1040,7 @@ class Exact(AbstractRoute):
         j = jnp.clip(jnp.searchsorted(seg_t0_sg, ts, side="right") - 1, 0, E)
 
         def at(t, j):
-            z, ints, ok = _segment(tb, seg_regime[j], seg_z0[j], t - seg_t0[j])
+            z, ints, ok = _segment(tb, _take(seg_regime, j), _take(seg_z0, j), t - _take(seg_t0, j))
             return z, ints, ok
 
         zs, part, reach_ts = jax.vmap(at)(ts, j)
