@@ -26,7 +26,8 @@ import numpy as np
 
 from ._model import FREE, H, U, V1, W, linear_model
 from ._routes.base import AbstractRoute
-from ._routes.exact import _MAX_LEVELS, Exact
+from ._routes.exact import Exact
+from ._routes.exact._tables import _MAX_LEVELS
 from ._scene import SDOF, Harmonic, Scene
 from ._simulate import _checked
 

@@ -175,7 +175,7 @@ def test_restitution_rule_resets():
 
 
 def test_vmap_over_clearance_matches_loop(ref5):
-    """The search's batching rule (`_routes.exact._event_loop`: one loop while any member is
+    """The search's batching rule (`_routes.exact._search._event_loop`: one loop while any member is
     active, members that are done left unchanged) gives each member its own switches: the
     members here finish after different numbers of switches, and a nested vmap (the rule's
     loop batched again) agrees too. Tolerances: batched and lone arithmetic differ at round-off."""
@@ -258,7 +258,7 @@ def test_entry_tangents_carry_the_gathers_derivative():
     entries inside a loop and adding its slices gives the derivative of reading the table there,
     in forward and reverse mode and under vmap (float64 round-off: the same products in another
     order)."""
-    from jaxdamper._routes.exact import _entry_tangents
+    from jaxdamper._routes.exact._tables import _entry_tangents
 
     rng = np.random.default_rng(0)
     lvl = jnp.asarray(np.broadcast_to(np.arange(3), (5, 3)))

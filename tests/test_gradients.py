@@ -65,7 +65,7 @@ def test_hybrid_reverse_forward_and_exact_agree(ref1, exact_grad):
 
 def test_gradient_under_vmap_matches_loop(ref1):
     """Each member's gradient in (d, zeta1) under vmap is its lone gradient. zeta1 sets the
-    replay's tables, so every member differentiates its own (`_routes.exact._entry_tangents`)."""
+    replay's tables, so every member differentiates its own (`_routes.exact._tables._entry_tangents`)."""
     g = jax.jit(jax.grad(jd.objective_fn(ref1, "rms", jd.Exact())))
     p = {"d": jnp.array([0.04, 0.08, 0.16]), "zeta1": jnp.array([0.08, 0.1, 0.13])}
     batched = jax.vmap(g)(p)

@@ -23,7 +23,7 @@ def rel(a, b):
 
 def test_exact_route_at_a_stiff_contact_agrees_with_a_tight_solve():
     """omega1/omega = 3000, zeta1 = 0.2 (contact 3.2e-4 s long): the exact route (which refused
-    this before its replay tolerance was scaled, see exact._CONSISTENT) against Tsit5 at rtol
+    this before its replay tolerance was scaled, see exact._replay._CONSISTENT) against Tsit5 at rtol
     1e-10 with its default step bound. The map measured 4e-10 between them; 1e-8 leaves room
     for the hybrid's tolerance."""
     sc = scene(3000, 0.2, 1.0)
@@ -47,7 +47,7 @@ def test_exact_route_at_a_stiff_overdamped_contact_agrees_with_radau():
     rate of about 1e-8 (in the guard's units), so the exit time is sensitive though the state is
     not. The exact route refused this cell while its replay checked the switching time (the
     guard's round-off over that rate looked like 4e-3 of a grid step); it checks the state now
-    (exact._CONSISTENT). Against Radau at rtol 1e-10 (1.8 s): the same 11 contacts, the final
+    (exact._replay._CONSISTENT). Against Radau at rtol 1e-10 (1.8 s): the same 11 contacts, the final
     state within 1e-7 of max|z| (measured 1.1e-9, and 1.2e-9 against Radau at rtol 1e-12, so it
     is the exact route's round-off at this stiffness; the bound is test_forcing's STATE_TOL,
     the impact sequence's amplification of the reference's error), the RMS within 1e-8
@@ -63,13 +63,13 @@ def test_exact_route_at_a_stiff_overdamped_contact_agrees_with_radau():
 
 
 def test_replay_disagreement_is_reported(monkeypatch):
-    """The replay's check on its state at the switches (exact._CONSISTENT), made to fire by a bound
+    """The replay's check on its state at the switches (exact._replay._CONSISTENT), made to fire by a bound
     of zero (two propagations always differ at round-off): with throw=False the status is
     `ill_conditioned`, its message names the check, and the values are NaN. (Raising a recorded
     status is `record`'s, tested in test_status.py.)"""
-    from jaxdamper._routes import exact
+    from jaxdamper._routes.exact import _replay
 
-    monkeypatch.setattr(exact, "_CONSISTENT", 0.0)
+    monkeypatch.setattr(_replay, "_CONSISTENT", 0.0)
     sc = scene(10, 0.2, 0.5)
     bad = jd.simulate(sc, jd.Exact(max_events=16), n_save=2, throw=False)
     assert bad.result == jd.RESULTS.ill_conditioned

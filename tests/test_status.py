@@ -82,7 +82,7 @@ def test_exact_route_sizes_its_tables():
     t1/h_min above 4). Levels beyond the need hold the identity and zero integrals, so the sized
     route is the 6-level one bit for bit. Too few, fixed by hand, raise naming `levels`; out of
     range is refused at construction."""
-    from jaxdamper._routes.exact import _min_step, levels_for
+    from jaxdamper._routes.exact._route import _min_step, levels_for
 
     route = jd.Exact().prepare(SCENE)
     steps = float(SCENE.t1 / _min_step(SCENE))
@@ -105,7 +105,7 @@ def test_tables_are_sized_under_a_trace():
     read even where a `where` selects it away."""
     import jax.numpy as jnp
 
-    from jaxdamper._routes.exact import _reads_any, levels_for
+    from jaxdamper._routes.exact._route import _reads_any, levels_for
 
     seen = {}
     for names in (["d"], ["x20", "d"], ["zeta1"], ["omega1"], ["mu"]):
@@ -135,7 +135,7 @@ def test_replay_chunks_run_where_any_member_needs_them():
     stays a branch instead of running both sides for every member."""
     import jax.numpy as jnp
 
-    from jaxdamper._routes.exact import _any_member
+    from jaxdamper._routes.exact._kernels import _any_member
 
     assert bool(_any_member(jnp.asarray(True))) and not bool(_any_member(jnp.asarray(False)))
     assert jax.vmap(_any_member)(jnp.asarray([False, True, False])).tolist() == [True, True, True]

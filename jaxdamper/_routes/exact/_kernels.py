@@ -1,0 +1,147 @@
+"""Numerical kernels of the exact route, free of the model: branch-free indexing, polynomial
+evaluation, safeguarded Newton, Hermite minima, matrix powers and Taylor tables, and the
+batching helpers that keep a vmapped `lax.cond` a branch. Each is unit-tested on its own
+(`tests/test_exact_kernels.py`)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ..._linalg import mm
+
+_TAYLOR_ORDER = 12  # degree of the Taylor polynomials of e^{A s} over one grid interval
+
+
+def _take(x, *index):
+    """`x[index]` for scalar integer indices in range (never negative): one `dynamic_slice`.
+    jnp's indexing adds a test and a select per index for negative ones, operations that a
+    gradient's trace then linearises one by one; with this helper at the route's hot indexing
+    sites, the trace of scene 1's value_and_grad took 3.1 s where it took 4.6 (*one-off*)."""
+    k = len(index)
+    starts = tuple(jnp.asarray(i, jnp.int64) for i in index) + (jnp.zeros((), jnp.int64),) * (x.ndim - k)
+    out = jax.lax.dynamic_slice(x, starts, (1,) * k + x.shape[k:], allow_negative_indices=False)
+    return out.reshape(x.shape[k:])
+
+
+def _put(x, i, v):
+    """`x.at[i].set(v)` for a scalar index in range (never negative; see `_take`)."""
+    starts = (jnp.asarray(i, jnp.int64),) + (jnp.zeros((), jnp.int64),) * (x.ndim - 1)
+    v = jnp.asarray(v, x.dtype).reshape((1,) + x.shape[1:])
+    return jax.lax.dynamic_update_slice(x, v, starts, allow_negative_indices=False)
+
+
+def _taylor_table(A, order=None):
+    """[A^j / j!]_{j <= order}, (order + 1, n, n)."""
+    order = _TAYLOR_ORDER if order is None else order
+    out = [jnp.eye(A.shape[0], dtype=A.dtype)]
+    for j in range(1, order + 1):
+        out.append(mm(out[-1], A) / j)
+    return jnp.stack(out)
+
+
+def _hermite_min(a, b, da, db, h):
+    """Minimum over [0, h] of the cubic Hermite interpolant of (a, da) and (b, db)."""
+    # p(s) = a + da s + c2 s^2 + c3 s^3
+    c2, c3 = _hermite_coeffs(a, b, da, db, h)
+    disc = c2**2 - 3 * c3 * da
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    safe = jnp.where(jnp.abs(c3) > 0, c3, 1.0)
+    r1 = jnp.where(jnp.abs(c3) > 0, (-c2 + sq) / (3 * safe), -da / jnp.where(c2 != 0, 2 * c2, 1.0))
+    r2 = jnp.where(jnp.abs(c3) > 0, (-c2 - sq) / (3 * safe), r1)
+    p = lambda s: a + da * s + c2 * s**2 + c3 * s**3  # noqa: E731
+    cand = jnp.stack([p(jnp.clip(r1, 0, h)), p(jnp.clip(r2, 0, h)), a, b])
+    return jnp.min(cand)
+
+
+def _hermite_coeffs(a, b, da, db, h):
+    c2 = (3 * (b - a) / h - 2 * da - db) / h
+    c3 = (da + db - 2 * (b - a) / h) / h**2
+    return c2, c3
+
+
+
+def _poly3(C, s):
+    """Values and first three derivatives at s of polynomials with coefficients C (..., m+1),
+    lowest degree first (Horner)."""
+    m = C.shape[-1] - 1
+    p = C[..., m]
+    dp = jnp.zeros_like(p)
+    ddp = jnp.zeros_like(p)
+    d3p = jnp.zeros_like(p)
+    for k in range(m - 1, -1, -1):
+        d3p = d3p * s + 3 * ddp
+        ddp = ddp * s + 2 * dp
+        dp = dp * s + p
+        p = p * s + C[..., k]
+    return p, dp, ddp, d3p
+
+
+def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
+    """Safeguarded Newton for a root of `fun` (returns f, f', f'') in [lo, hi] with sign(f(lo)) =
+    `flo`, started at `s0`; bisects whenever a Newton step leaves the bracket. Skipped
+    (returns s0) where `active` is False."""
+
+    def cond(c):
+        lo, hi, s, it, done = c
+        return (~done) & (it < maxiter)
+
+    def body(c):
+        lo, hi, s, it, _ = c
+        f, df, ddf = fun(s)
+        same = jnp.sign(f) == flo
+        lo = jnp.where(same, s, lo)
+        hi = jnp.where(same, hi, s)
+        step = f / jnp.where(df != 0, df, 1.0)
+        sn = s - step
+        bad = (df == 0) | ~jnp.isfinite(sn) | (sn <= lo) | (sn >= hi)
+        # a Newton step leaves an error of about |f''/(2 f')| step^2: stop once that is below
+        # tol (saves the last, confirming iteration); bisection steps stop on the bracket width
+        predicted = 0.5 * jnp.abs(ddf / jnp.where(df != 0, df, 1.0)) * step**2
+        sn = jnp.where(bad, 0.5 * (lo + hi), sn)
+        sn = jnp.where(f == 0, s, sn)
+        done = (f == 0) | (jnp.abs(sn - s) <= tol) | ((hi - lo) <= tol) | (~bad & (predicted <= tol))
+        return lo, hi, sn, it + 1, done
+
+    s0 = jnp.clip(s0, lo, hi)
+    s0 = jnp.where((s0 > lo) & (s0 < hi), s0, 0.5 * (lo + hi))
+    lo, hi, s, it, done = jax.lax.while_loop(cond, body, (lo, hi, s0, jnp.asarray(0), ~active))
+    return s
+
+
+@jax.custom_batching.custom_vmap
+def _any_member(flag):
+    """`flag` (a boolean scalar); under vmap, whether any member's is set, unbatched. As a
+    `lax.cond`'s predicate it keeps the cond a branch under vmap (one batched branch for all
+    members) where jax would otherwise compute both branches for every member and select."""
+    return flag
+
+
+@_any_member.def_vmap
+def _any_member_vmap(axis_size, in_batched, flag):
+    return jnp.any(flag), False
+
+
+def _powers(M, K):
+    """[M^0, ..., M^K] for a batch of matrices M (..., n, n) -> (..., K+1, n, n), by doubling
+    (log2 K rounds of batched products)."""
+    eye = jnp.broadcast_to(jnp.eye(M.shape[-1], dtype=M.dtype), M.shape)
+    X = jnp.stack([eye, M], axis=-3)  # M^0 .. M^(m-1)
+    while X.shape[-3] < K + 1:
+        Mm = mm(X[..., -1, :, :], M)  # M^m
+        X = jnp.concatenate([X, mm(Mm[..., None, :, :], X)], axis=-3)  # M^m M^j = M^(m+j)
+    return X[..., : K + 1, :, :]
+
+
+def _horner(U, s):
+    """sum_j U_j s^j for Taylor rows U (13, n): the state a time s after the one U came from."""
+    z = U[-1]
+    for j in range(_TAYLOR_ORDER - 1, -1, -1):
+        z = z * s + U[j]
+    return z
+
+
+def _no_tangents(tree):
+    """`tree` with every floating array behind `stop_gradient`."""
+    return jax.tree_util.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x, tree)

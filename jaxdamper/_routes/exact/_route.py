@@ -1,0 +1,217 @@
+"""The exact route's interface: `Exact` (its arguments, `prepare`, and `run`, which is the
+search followed by the replay) and the sizing of its tables (`levels_for`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.extend.core import Literal
+
+from ..._contact import KelvinVoigt, is_piecewise_linear
+from ..._model import FREE, RIGHT, linear_model
+from ..._results import RESULTS, record
+from ..._scene import Harmonic, NoForcing
+from ..base import AbstractRoute
+from ._kernels import _no_tangents
+from ._replay import replay
+from ._search import _DEFAULT_EVENTS, Found, _buffer_size, _grid_steps, search
+from ._tables import _LEVELS, _MAX_LEVELS, _MIN_LEVELS, _K_REPLAY, _N_GRID_REPLAY
+
+class Exact(AbstractRoute):
+    """Exact propagation of piecewise-linear scenes by matrix exponentials.
+
+    **Arguments:**
+    - `n_grid`: search grid points per shortest period of each regime (default 32). It bounds
+      nothing about accuracy (there is no step error); it sets how finely the search looks for
+      sign changes and interior extrema of the switching functions.
+    - `block`: look-ahead grid points evaluated at once (default 8: scene 1's RMS objective
+      took 1.16 ms at 8, 1.18 at 4, 1.25 at 16 and 1.38 at 32, one-off runs in one process).
+      Grid states are products from the block's start, so the block changes them at round-off;
+      how far that carries depends on the scene's conditioning (scene 1's 1000-clearance sweep:
+      the RMS of 191 clearances moved by more than 1e-9 relative between blocks 32 and 8, at
+      most 2.8e-4, where the rattling is chaotic; the gradient at the reference, 4e-8).
+    - `max_events`: size of the event buffer, a static bound on the number of switches in
+      [0, t1] (each contact is two). None (the default) compiles 256 and lets `simulate` grow it
+      (fourfold, up to 65536) when a trajectory needs more; a number fixes it, and exceeding it
+      raises an error that says so (or, with `throw=False`, sets `RESULTS.max_events_reached`).
+    - `throw`: whether a failed solve raises (default) or returns its status in
+      `Trajectory.result` with NaN values (`simulate(..., throw=...)` sets it).
+    - `graze_margin`: interior minima whose Hermite estimate lies within
+      `graze_margin * dt^2 * |l''|` of zero are resolved exactly (default 1e-2, about 100x the
+      cubic interpolation error at n_grid = 32).
+    - `levels`: levels of the replay's tables, which reach 32^levels steps of 1/32 of a
+      regime's fastest period (a segment, or the span from the last switch to a save time, may
+      be no longer). None (the default) lets `prepare` size them to [0, t1] where the scene's
+      horizon and regimes are concrete (`levels_for`: 4, 6 or 8; scene 1 over 20 periods: 4),
+      and compiles 6 where they are traced; a number (1 to 8) fixes them. Each level costs
+      every segment a few small products (`python experiments/table_levels.py`: scene 1's RMS
+      1.19 ms at 6 levels, 1.00 ms at 4).
+    - `linear`: set by `prepare` (which `simulate` calls outside jit) when the scene is
+      exactly the linear system of Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the
+      horizon is then one matrix exponential, and no impacts are recorded (the walls coincide;
+      every zero crossing of y would be one). Setting it by hand for any other scene is refused.
+    """
+
+    n_grid: int = eqx.field(static=True, default=32)
+    block: int = eqx.field(static=True, default=8)
+    max_events: int | None = eqx.field(static=True, default=None)
+    graze_margin: float = eqx.field(static=True, default=1e-2)
+    linear: bool = eqx.field(static=True, default=False)
+    throw: bool = eqx.field(static=True, default=True)
+    levels: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        if self.n_grid < 8:
+            raise ValueError(f"Argument `n_grid` must be >= 8, but is {self.n_grid}.")
+        if self.block < 1:
+            raise ValueError(f"Argument `block` must be >= 1, but is {self.block}.")
+        if self.max_events is not None and (isinstance(self.max_events, bool) or not isinstance(self.max_events, int)
+                                            or self.max_events < 1):
+            raise ValueError(f"Argument `max_events` must be None (sized by simulate) or an integer >= 1, but is "
+                             f"{self.max_events!r}.")
+        if self.levels is not None and (isinstance(self.levels, bool) or not isinstance(self.levels, int)
+                                        or not 1 <= self.levels <= _MAX_LEVELS):
+            raise ValueError(f"Argument `levels` must be None (sized by prepare) or an integer in [1, {_MAX_LEVELS}], "
+                             f"but is {self.levels!r}.")
+
+    @property
+    def events(self) -> int:
+        """The event buffer this route compiles with: `max_events`, or 256 where it is None (then
+        `simulate` grows it on overflow)."""
+        return _DEFAULT_EVENTS if self.max_events is None else self.max_events
+
+    @property
+    def table_levels(self) -> int:
+        """The replay tables' levels this route compiles with: `levels`, or 6 where it is None."""
+        return _LEVELS if self.levels is None else self.levels
+
+    def prepare(self, scene):
+        """`linear=True` where the scene is exactly the linear system of Eqs. 5-6 (`is_linear`:
+        a concrete d = 0 with the unclamped law): the horizon is then one matrix exponential.
+        `levels`, where None, sized to [0, t1] (`levels_for`) when that is concrete."""
+        route = self
+        if not route.linear and is_linear(scene):
+            route = dataclasses.replace(route, linear=True)
+        if route.levels is None:
+            n = levels_for(scene)
+            if n is not None:
+                route = dataclasses.replace(route, levels=n)
+        return route
+
+    def supports(self, scene):
+        if not is_piecewise_linear(scene.damper.contact):
+            return (
+                f"the exact route needs a piecewise-linear contact law (KelvinVoigt, "
+                f"Clamped(KelvinVoigt), Restitution), not {type(scene.damper.contact).__name__}"
+            )
+        if not isinstance(scene.forcing, (NoForcing, Harmonic)):
+            return f"the exact route handles no forcing or Harmonic, not {type(scene.forcing).__name__}"
+        return None
+
+    def run(self, scene, ts):
+        model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
+        t1 = scene.t1
+        E = _buffer_size(self.events)
+        if self.linear and not isinstance(scene.damper.contact, KelvinVoigt):
+            raise ValueError("Exact(linear=True) needs d = 0 and the unclamped KelvinVoigt law.")
+        if self.linear:
+            t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
+            # d = 0 with the unclamped law: both contact regimes are the same linear system
+            # (Eqs. 5-6), so the whole horizon is one matrix exponential and there is no switch
+            none = jnp.zeros((E,), dtype=jnp.int64)
+            found = Found(r0=jnp.asarray(RIGHT), T=jnp.full((E,), jnp.inf), Gd=none, Pc=none,
+                          Zs=jnp.zeros((E, model.n)), n_events=jnp.asarray(0), overflow=jnp.asarray(False))
+        else:
+            # the search is traced without tangents: stopping the gradient at its inputs, not
+            # only at its outputs, spares jax.grad a linearisation (and jacfwd a tangent-carrying
+            # while loop) of an event search whose derivatives are all discarded
+            model_s, scene_s, t1_s = _no_tangents((model, scene, t1))
+            found = search(model_s, scene_s, t1_s, n_grid=self.n_grid, block=self.block, events=self.events,
+                           graze_margin=self.graze_margin)
+        result = RESULTS.successful
+        t1, result = record(
+            self.throw, t1, result, found.overflow, RESULTS.max_events_reached,
+            f"Exact route: more than max_events={self.events} switching events in [0, t1]. "
+            "Pass Exact(max_events=...) larger, or shorten t1. (An inelastic restitution rule "
+            "with the impact mass resting on a wall chatters without end: use a "
+            "Kelvin-Voigt contact for that scene.)",
+        )
+        if model.restitution:
+            t1, result = record(
+                self.throw, t1, result, found.r0 != FREE, RESULTS.initial_penetration,
+                "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall "
+                "restitution rule cannot start from.",
+            )
+        traj, result = replay(model, scene, ts, t1, found, levels=self.table_levels, throw=self.throw, result=result)
+        return self.finish(traj, result)
+
+
+def _min_step(scene):
+    return jnp.min(_grid_steps(linear_model(scene), scene, _N_GRID_REPLAY))
+
+
+_min_step_jit = eqx.filter_jit(_min_step)
+
+
+def _reads_any(fn, treedef, leaves, which) -> bool:
+    """Whether `fn(tree)` (tree = `treedef` of `leaves`) reads any of the leaves flagged in
+    `which`: a walk over `fn`'s jaxpr that marks every equation with a marked input (so a
+    value selected away by `where` still counts as read: the answer errs towards True)."""
+    closed = jax.make_jaxpr(lambda *xs: fn(jax.tree_util.tree_unflatten(treedef, xs)))(*leaves)
+    jaxpr = closed.jaxpr
+    marked = {v for v, w in zip(jaxpr.invars, which) if w}
+    for eqn in jaxpr.eqns:
+        if any(not isinstance(v, Literal) and v in marked for v in eqn.invars):
+            marked.update(eqn.outvars)
+    return any(not isinstance(v, Literal) and v in marked for v in jaxpr.outvars)
+
+
+def levels_for(scene, t1=None) -> int | None:
+    """The fewest replay-table levels that reach a segment as long as `t1` (default the scene's
+    horizon) in the scene's fastest regime: the smallest L with 32^L > t1/h_min, rounded up to 4,
+    6 or 8, so that a loop over horizons or contact stiffnesses compiles few variants (4 reach
+    10^6 steps: scene 1 over 20 periods needs 4e4, a stability-map cell at omega1/omega = 1e4,
+    zeta1 0.5, over 2 periods 1.1e6). None where the horizon or a regime's parameters are traced
+    (under jit), so that they cannot be read."""
+    t1 = scene.t1 if t1 is None else t1
+    if isinstance(t1, jax.core.Tracer):
+        return None
+    leaves, treedef = jax.tree_util.tree_flatten(scene)
+    traced = [isinstance(x, jax.core.Tracer) for x in leaves]
+    if any(traced):
+        # under a trace (once per compilation): the step is computed where it depends on no
+        # traced value (a sweep over d still sizes its tables), by the jitted function on the
+        # concrete leaves with zeros for the traced ones, which it does not read
+        # (`_reads_any`). Computing it op by op here instead (`jax.ensure_compile_time_eval`)
+        # dispatched a hundred small eager computations: 1.25 s of the first call of scene
+        # 1's RMS objective in (zeta1, x20, d), whose whole trace took 3.0 s
+        if _reads_any(_min_step, treedef, leaves, traced):
+            return None
+        leaves = [np.zeros(x.aval.shape, x.aval.dtype) if t else x for x, t in zip(leaves, traced)]
+        with jax.ensure_compile_time_eval():
+            h = _min_step_jit(jax.tree_util.tree_unflatten(treedef, leaves))
+    else:
+        h = _min_step_jit(scene)  # (one small compilation per kind of scene; eagerly ~11 ms a call)
+    steps = float(t1) / float(h)
+    if not math.isfinite(steps):
+        return None
+    L = 1
+    while L < _MAX_LEVELS and float(_K_REPLAY) ** L <= steps:
+        L += 1
+    return min(max(L + L % 2, _MIN_LEVELS), _MAX_LEVELS)  # few variants: scenes share compilations
+
+
+def is_linear(scene) -> bool:
+    """True when the clearance is a concrete zero and the law is the unclamped Kelvin-Voigt
+    spring-dashpot: then the scene is exactly the linear system of Eqs. 5-6. A traced d (being
+    differentiated) keeps the switching machinery, which is exact there too."""
+    d = scene.damper.d
+    if isinstance(d, jax.core.Tracer) or not isinstance(scene.damper.contact, KelvinVoigt):
+        return False
+    return float(d) == 0.0
+

@@ -1,0 +1,381 @@
+r"""The exact route's first pass, the search: the switching times, guards and states of a
+trajectory (not differentiated; the replay, `_replay`, carries the derivatives).
+
+From the current state, a look-ahead block of `block` grid states $e^{A_r k\Delta_r} z$ is
+formed at once (one batched matvec with precomputed propagators; $\Delta_r$ is `1/n_grid` of
+the regime's shortest period). Each interval is tested for a sign change of every guard $\ell$
+and, with the exact derivatives at both ends, for an interior minimum (a grazing candidate); a
+candidate is resolved by locating the extremum exactly (Newton on $\dot\ell$) and testing its
+sign, so a contact whose entry and exit fall inside one interval is not missed. Within an
+interval the guard is a degree-12 polynomial in time (the Taylor series of $e^{A s}$ from the
+grid state, tabulated once per trajectory), and brackets are refined by safeguarded Newton on
+it.
+
+The search is one flat loop: an iteration scans one block from the current grid state and,
+where the block holds a flagged interval, refines it (a `lax.cond`, so a lone trajectory
+refines only there) and records the switch, or goes on after the interval. Under vmap (a
+sweep) the loop's own batching rule (`_event_loop`) runs the batched body while any member is
+active, and a member that is done is left unchanged by construction: jax's rule for a while
+loop would select the whole carry, event buffers included, at every iteration, and nested loops
+(per switch, per block) would run each switch at the pace of the slowest member (*one-off* A/B,
+scene 1's 200-clearance vmap: the search took 1.72 ms a member that way and takes 0.64 ms;
+`python experiments/sweep_memory.py` measures whole sweeps)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..._linalg import expm, mv
+from ..._model import LinearModel, initial_regime
+from ._kernels import (
+    _hermite_coeffs,
+    _hermite_min,
+    _horner,
+    _newton_bracket,
+    _poly3,
+    _powers,
+    _put,
+    _take,
+    _taylor_table,
+)
+from ._tables import _STEP_SQUARINGS
+
+_TWO_PI = 2.0 * jnp.pi
+
+def _grid_steps(model: LinearModel, scene, n_grid):
+    """Grid step per regime: 1/n_grid of the shortest period present in that regime."""
+    w = model.omega_max
+    fast_free = w
+    if model.forced:
+        fast_free = jnp.maximum(fast_free, scene.forcing.Omega)
+    w1 = jnp.sqrt(model.k1_over_m)
+    mu = model.mu_eff
+    wn = jnp.sqrt(w**2 + w1**2 * (1.0 + mu))
+    beta = jnp.where(w1 > 0, 0.5 * model.c1_over_m * jnp.sqrt(1.0 + mu) / jnp.where(w1 > 0, w1, 1.0), 0.0)
+    fast_contact = jnp.maximum(fast_free, wn * (beta + jnp.sqrt(beta**2 + 1.0)))
+    dts = _TWO_PI / n_grid / jnp.stack([fast_free, fast_contact, fast_contact])
+    return dts
+
+
+def _guard_values(GD, sign, Z):
+    """Guard values, rates and second rates at states Z (k, n) of one regime: each (k, 2).
+    GD (2 guards, 2 pieces, 3, n) holds the pieces' rows for the value and its two rates; a
+    guard is the smaller of its two pieces."""
+    W = jnp.sum(GD[None] * Z[:, None, None, None, :], axis=-1)  # (k, 2, 2, 3)
+    second = W[:, :, 1, 0] < W[:, :, 0, 0]
+    W = jnp.where(second[..., None], W[:, :, 1], W[:, :, 0])  # (k, 2, 3)
+    return sign * W[..., 0], sign * W[..., 1], sign * W[..., 2]
+
+
+_CHUNK = 8  # replay events per chunk; chunks past the last event are skipped
+
+
+_DEFAULT_EVENTS = 256
+
+
+def _buffer_size(max_events):
+    """Event buffers hold a whole number of replay chunks."""
+    return -(-max_events // _CHUNK) * _CHUNK
+
+
+class Found(NamedTuple):
+    """What the search found: the event buffers (E slots, E a multiple of `_CHUNK`; entries
+    past `n_events` are empty) and whether it ran out of slots before t1."""
+
+    r0: jnp.ndarray  # regime at t = 0
+    T: jnp.ndarray  # (E,) switching times (inf beyond the last)
+    Gd: jnp.ndarray  # (E,) guard that switched
+    Pc: jnp.ndarray  # (E,) its active piece
+    Zs: jnp.ndarray  # (E, n) state just before each switch
+    n_events: jnp.ndarray  # switches found
+    overflow: jnp.ndarray  # the buffer filled before t1 was reached
+
+
+class _SearchConsts(NamedTuple):
+    """What the search's loop reads (per trajectory; batched under a sweep's vmap)."""
+
+    model: LinearModel
+    dts: jnp.ndarray  # (3,) grid step per regime
+    P: jnp.ndarray  # (3, block+1, n, n) grid propagators e^{A_r k dt_r}
+    TP: jnp.ndarray  # (3, 13, n, n) Taylor tables A_r^j / j!
+    GC: jnp.ndarray  # (3, 2, 2, 13, n) guard pieces' Taylor rows
+    GD: jnp.ndarray  # (3, 2, 2, 3, n) their rows for the value and two rates
+    t1: jnp.ndarray
+
+
+class _SearchState(NamedTuple):
+    """The search's loop state: the current grid point and the event buffers."""
+
+    i: jnp.ndarray  # switches found so far
+    t: jnp.ndarray  # time of the current grid state
+    z: jnp.ndarray  # current grid state (n,)
+    r: jnp.ndarray  # current regime
+    first: jnp.ndarray  # whether t is a switch (or t = 0): the first block tests leaving at once
+    done: jnp.ndarray  # scanned past t1 with nothing found
+    held: jnp.ndarray  # both guards flagged in the current interval; guard 0's root is held
+    held_root: jnp.ndarray  # that root (from the interval's grid state; inf for none)
+    held_piece: jnp.ndarray  # its active piece
+    T: jnp.ndarray  # (E,) switching times (inf beyond the last)
+    Gd: jnp.ndarray  # (E,) guard that switched
+    Pc: jnp.ndarray  # (E,) its active piece
+    Zs: jnp.ndarray  # (E, n) state just before each switch
+
+
+def _event_loop(make_step, consts: _SearchConsts, init: _SearchState) -> _SearchState:
+    """Run the search's loop (`make_step(consts)` gives its body and its `active` test).
+
+    Under vmap this is a custom batching rule rather than jax's own: jax batches a while loop
+    whose condition differs between members by selecting the whole carry, event buffers
+    included, between the new and the old state at every iteration, which on a 200-clearance
+    sweep cost more than the search itself. Here the loop runs while any member is active, and
+    the body leaves an inactive member unchanged by construction (its buffers change only at a
+    switch), so nothing is selected whole."""
+
+    @jax.custom_batching.custom_vmap
+    def loop(consts, init):
+        body, active = make_step(consts)
+        return jax.lax.while_loop(active, body, init)
+
+    @loop.def_vmap
+    def loop_batched(axis_size, in_batched, consts, init):
+        consts_b, init_b = in_batched
+        consts = jax.tree_util.tree_map(jnp.asarray, consts)  # (unbatched leaves may be numpy)
+        init = jax.tree_util.tree_map(
+            lambda x, b: x if b else jnp.broadcast_to(x, (axis_size,) + jnp.shape(x)), init, init_b)
+        axes = jax.tree_util.tree_map(lambda b: 0 if b else None, consts_b)
+
+        def body(c):
+            return jax.vmap(lambda k, s: make_step(k, batched=True)[0](s), in_axes=(axes, 0))(consts, c)
+
+        def cond(c):
+            return jnp.any(jax.vmap(lambda k, s: make_step(k, batched=True)[1](s), in_axes=(axes, 0))(consts, c))
+
+        out = jax.lax.while_loop(cond, body, init)
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    return loop(consts, init)
+
+
+
+def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float) -> Found:
+    """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
+    `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments."""
+    K = block
+    E = _buffer_size(events)
+    dts = _grid_steps(model, scene, n_grid)
+    ks = np.arange(K + 1, dtype=np.float64)  # (numpy: the loop below may close over no tracer)
+    P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
+    # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
+    # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
+    # interval the state and every guard are polynomials in the time s since a grid state,
+    # each a single contraction with that state (no chains of small products in the loop)
+    TP = jax.vmap(_taylor_table)(model.A)  # (3, 13, n, n)
+    GC = jnp.sum(model.pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, 2, 13, n)
+    GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
+
+    def make_step(consts: _SearchConsts, batched: bool = False):
+        """The search's loop body and its condition, over `consts` (which an outer
+        vmap may batch: see `_event_loop`). `batched`: the body is for `_event_loop`'s
+        batching rule, so it branches nowhere (a batched `lax.cond` is a select that
+        broadcasts every operand, the tables it closes over included, to the batch); a
+        lone trajectory's body refines and evaluates a switch only where there is one."""
+        model, dts, P, TP, GC, GD, t1 = consts
+
+        def next_event_parts(r):
+            dt = _take(dts, r)
+
+            def ell_at(g, s, C):
+                """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
+                rate, active piece (the guard is the smaller piece)."""
+                vals, dvals, ddvals, d3vals = _poly3(C, s)
+                k = (vals[1] < vals[0]).astype(jnp.int64)
+                pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
+                sg = _take(model.sign, r, g)
+                return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), sg * pick(d3vals), k
+
+            def refine(g, C, h, a, b, da, db, kind):
+                """Root in [0, h] of guard g (pieces' polynomials C from a grid state), or inf.
+                kind: 0 sign change, 1 interior minimum (graze candidate), 2 leaving at once,
+                3 start excursion; -1 not flagged."""
+                tol = 1e-12 * h
+                c2, c3 = _hermite_coeffs(a, b, da, db, h)
+                # extremum of the cubic as the start for the exact extremum (kinds 1 and 3)
+                disc = jnp.sqrt(jnp.maximum(c2**2 - 3 * c3 * da, 0.0))
+                c3s = jnp.where(c3 != 0, c3, 1e-300)
+                ext0 = jnp.where(
+                    jnp.abs(c3) * h > 1e-12 * jnp.abs(c2),
+                    (-c2 + jnp.where(kind == 1, 1.0, -1.0) * disc) / (3 * c3s),
+                    -da / jnp.where(c2 != 0, 2 * c2, 1.0),
+                )
+                # root of the cubic in [0, h] for a sign change (Newton on the cubic from the
+                # secant estimate): the exact Newton below then needs two or three iterations
+                cub = lambda s: (a + s * (da + s * (c2 + s * c3)), da + s * (2 * c2 + 3 * s * c3))  # noqa: E731
+                sr = jnp.clip(h * a / jnp.where(a != b, a - b, 1.0), 0.0, h)
+                for _ in range(4):
+                    f, df = cub(sr)
+                    sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
+                need_ext = (kind == 1) | (kind == 3)
+                dfun = lambda s: ell_at(g, s, C)[1:4]  # noqa: E731 (f', f'', f''')
+                s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
+                l_ext = ell_at(g, s_ext, C)[0]
+                lo = jnp.where(kind == 3, s_ext, 0.0)
+                hi = jnp.where(kind == 1, s_ext, h)
+                has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
+                # start the root search at the cubic's root in the bracket (bisection-safe)
+                root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
+                fun = lambda s: ell_at(g, s, C)[0:3]  # noqa: E731
+                need_root = (kind == 0) | (need_ext & has)
+                root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
+                root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
+                root = jnp.where(kind == 2, 0.0, root)
+                has = has | (kind == 3)
+                piece = ell_at(g, root, C)[4]
+                return jnp.where(has, root, jnp.inf), piece
+
+            def scan_block(tc, zc, first):
+                """The first flagged interval of the block from grid state zc at time tc: whether
+                there is one, what refine needs of it, and the block's end."""
+                Z = mv(_take(P, r), zc)  # (K+1, n)
+                tk = tc + ks * dt
+                ell, dell, ddell = _guard_values(_take(GD, r), _take(model.sign, r), Z)
+                a, b = ell[:-1], ell[1:]
+                da, db = dell[:-1], dell[1:]
+                curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
+                hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(
+                    a, b, da, db, dt
+                )
+                cross = (a > 0) & (b <= 0)
+                graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < graze_margin * dt**2 * curv)
+                is0 = (jnp.arange(K) == 0)[:, None] & first
+                immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
+                excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
+                kind = jnp.where(
+                    immediate, 2, jnp.where(excursion, 3, jnp.where(cross, 0, 1))
+                )
+                flag = (cross | graze | immediate | excursion) & _take(model.valid, r)[None, :]
+                flag = flag & (tk[:-1, None] < t1)
+                # the first flagged interval as a min-reduction (XLA:CPU's argmax, a
+                # reduction over (value, index) pairs, cost 0.2 ms an iteration in a
+                # 1000-member sweep, a sixth of the search)
+                first_k = jnp.min(jnp.where(jnp.any(flag, axis=1), jnp.arange(K), K))
+                found = first_k < K
+                kstar = jnp.minimum(first_k, K - 1)
+                at_k = tuple(_take(x, kstar) for x in (Z, a, b, da, db, kind, flag, tk)) + (
+                    _take(tk, kstar + 1), _take(Z, kstar + 1))
+                return found, at_k, tk[K], Z[K]
+
+            def refine_one(r, at_k, held):
+                """Refine one guard of a flagged interval: guard 0 where it is flagged and
+                not already held (see `body`), else guard 1. Its root (inf for none), the
+                guard and its active piece."""
+                z_a, a_k, b_k, da_k, db_k, kind_k, flag_k = at_k[:7]
+                g = jnp.where(held | ~flag_k[0], 1, 0)
+                C = jnp.sum(_take(GC, r, g) * z_a, axis=-1)  # (2 pieces, 13)
+                flag_g = _take(flag_k, g)
+                root, piece = refine(g, C, dt, _take(a_k, g), _take(b_k, g), _take(da_k, g), _take(db_k, g),
+                                     jnp.where(flag_g, _take(kind_k, g), -1))
+                return jnp.where(flag_g, root, jnp.inf), g, piece
+
+            return scan_block, refine_one
+
+        # one flat loop (the module docstring; `_event_loop` runs it under vmap)
+        def active(c: _SearchState):
+            return ~c.done & (c.i < events)
+
+        def body(c: _SearchState) -> _SearchState:
+            """One block of the search from the member's grid state; a member that is no
+            longer active (done, or out of event slots) comes back unchanged."""
+            go = active(c)
+            r = c.r
+            scan_block, refine_one = next_event_parts(r)
+            found, at_k, t_end, z_end = scan_block(c.t, c.z, c.first)
+            found = found & go
+            t_k, t_k1, z_k1, flag_k = at_k[7], at_k[8], at_k[9], at_k[6]
+
+            def skip(r, at_k, held):
+                return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
+
+            # a branch on a lone trajectory; in the batched body every member refines (the
+            # Newton loops of members with nothing flagged stop at once). One guard per iteration:
+            # where both are flagged in one interval (rare: a wall's graze candidate beside
+            # the other's crossing), guard 0's root is held and the same block is scanned
+            # again (the same values) to refine guard 1, and the earlier root wins (guard 0
+            # on a tie)
+            if batched:
+                root_g, g, p = refine_one(r, at_k, c.held)
+            else:
+                root_g, g, p = jax.lax.cond(found, refine_one, skip, r, at_k, c.held)
+            both = found & flag_k[0] & flag_k[1]
+            hold = both & ~c.held
+            take_held = both & c.held & (c.held_root <= root_g)
+            root = jnp.where(hold, jnp.inf, jnp.where(take_held, c.held_root, root_g))
+            g = jnp.where(take_held, 0, g)
+            p = jnp.where(take_held, c.held_piece, p)
+            t_ev = t_k + root
+            hit = found & jnp.isfinite(root) & (t_ev <= t1)
+            # the state at the switch, from the grid state by the same Taylor polynomial the
+            # root was found on (the root is converged to 1e-12 of a grid step; the replay's
+            # Newton step from its own matrix exponential then corrects by round-off only)
+            s_ev = jnp.where(hit, root, 0.0)
+
+            def taylor(z_a, s):
+                return _horner(mv(_take(TP, r), z_a), s)
+
+            if batched:
+                zm = taylor(at_k[0], s_ev)
+            else:  # (where there is no switch, zm is not used)
+                zm = jax.lax.cond(hit, taylor, lambda z_a, s: jnp.zeros_like(z_a), at_k[0], s_ev)
+            zp = mv(_take(model.reset, r, g), zm)
+            # the buffers change in one slot, and only at a switch (no select of whole
+            # buffers: under vmap that cost more than the search itself)
+            i = jnp.minimum(c.i, E - 1)
+            T = _put(c.T, i, jnp.where(hit, t_ev, _take(c.T, i)))
+            Gd = _put(c.Gd, i, jnp.where(hit, g, _take(c.Gd, i)))
+            Pc = _put(c.Pc, i, jnp.where(hit, p, _take(c.Pc, i)))
+            Zs = _put(c.Zs, i, jnp.where(hit, zm, _take(c.Zs, i)))
+            # where to go on: from the switch (a new regime, its first block), after the
+            # flagged interval that held none, or after the block; done once past t1 with
+            # nothing found
+            t_next = jnp.where(hit, t_ev, jnp.where(found, t_k1, t_end))
+            z_next = jnp.where(hit, zp, jnp.where(found, z_k1, z_end))
+            done = ~hit & jnp.where(found, t_k1 >= t1, t_end >= t1)
+            move = go & ~hold  # a held interval is scanned again from the same state
+            return _SearchState(
+                i=c.i + hit.astype(c.i.dtype),
+                t=jnp.where(move, t_next, c.t),
+                z=jnp.where(move, z_next, c.z),
+                r=jnp.where(hit, _take(model.target, r, g), r),
+                first=jnp.where(move, hit, c.first),
+                done=jnp.where(move, done, c.done),
+                held=jnp.where(go, hold, c.held),
+                held_root=jnp.where(hold, root_g, c.held_root),
+                held_piece=jnp.where(hold, p, c.held_piece),
+                T=T, Gd=Gd, Pc=Pc, Zs=Zs,
+            )
+
+        return body, active
+
+    z0 = model.z0
+    r0 = initial_regime(model, z0)
+    init = _SearchState(
+        i=jnp.asarray(0),
+        t=jnp.zeros(()),
+        z=z0,
+        r=r0,
+        first=jnp.asarray(True),
+        done=jnp.asarray(False),
+        held=jnp.asarray(False),
+        held_root=jnp.asarray(jnp.inf),
+        held_piece=jnp.asarray(0),
+        T=jnp.full((E,), jnp.inf),
+        Gd=jnp.zeros((E,), dtype=jnp.int64),
+        Pc=jnp.zeros((E,), dtype=jnp.int64),
+        Zs=jnp.zeros((E, model.n)),
+    )
+    out = _event_loop(make_step, _SearchConsts(model, dts, P, TP, GC, GD, t1), init)
+    overflow = ~out.done
+    return Found(r0=r0, T=out.T, Gd=out.Gd, Pc=out.Pc, Zs=out.Zs, n_events=out.i, overflow=overflow)

@@ -1,0 +1,190 @@
+"""The exact route's numerical kernels, each against an independent computation: the indexing
+helpers, the polynomial and Hermite kernels of the search, its safeguarded Newton, matrix
+powers and Taylor tables, and the replay's tables against scipy's matrix exponential and a
+quadrature of the exact solution. (`_any_member` and `_reads_any` are tested in
+test_status.py; the whole route against scipy and closed forms in test_exact.py.)"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg
+
+import jaxdamper as jd
+from jaxdamper._model import FREE, RIGHT, linear_model
+from jaxdamper._routes.exact._kernels import (
+    _hermite_coeffs,
+    _hermite_min,
+    _horner,
+    _newton_bracket,
+    _poly3,
+    _powers,
+    _put,
+    _take,
+    _taylor_table,
+)
+from jaxdamper._routes.exact._search import _grid_steps
+from jaxdamper._routes.exact._tables import _K_REPLAY, _digits, _replay_tables, _segment
+
+RNG = np.random.default_rng(20261217)
+
+
+def test_take_and_put_match_numpy_indexing():
+    """`_take(x, i, j)` is `x[i, j]` and `_put(x, i, v)` is `x.at[i].set(v)`, with concrete and
+    traced indices and under vmap (bitwise: both only move values)."""
+    x = RNG.normal(size=(3, 4, 5))
+    for i, j in [(0, 0), (2, 3), (1, 2)]:
+        assert np.array_equal(_take(x, i, j), x[i, j])
+        assert np.array_equal(jax.jit(lambda x, i, j: _take(x, i, j))(x, i, j), x[i, j])
+        assert np.array_equal(_take(x, i), x[i])
+    v = RNG.normal(size=(4, 5))
+    want = x.copy()
+    want[1] = v
+    assert np.array_equal(jax.jit(_put)(x, 1, v), want)
+    idx = jnp.asarray([2, 0, 1])
+    assert np.array_equal(jax.vmap(lambda i: _take(x, i, 3))(idx), x[np.asarray(idx), 3])
+
+
+def test_poly3_gives_values_and_three_derivatives():
+    """`_poly3` (Horner) against numpy's polynomial derivatives, for a batch of degree-12
+    polynomials at points inside [0, 1]: agreement to round-off of the sums (|coefficients| ~ 1,
+    so 1e-13 absolute is ~500 eps)."""
+    C = RNG.normal(size=(2, 3, 13))
+    s = 0.37
+    got = _poly3(jnp.asarray(C), s)
+    for k, g in enumerate(got):
+        want = np.array([[np.polynomial.polynomial.polyval(s, np.polynomial.polynomial.polyder(c, k)) if k else
+                          np.polynomial.polynomial.polyval(s, c) for c in row] for row in C])
+        assert np.max(np.abs(np.asarray(g) - want)) < 1e-13 * max(1.0, np.max(np.abs(want)))
+
+
+@pytest.mark.parametrize("case", ["interior", "left-end", "right-end", "quadratic", "monotone"])
+def test_hermite_min_is_the_cubics_minimum(case):
+    """The cubic Hermite interpolant of (a, da), (b, db) over [0, h] takes those end values and
+    slopes, and `_hermite_min` is its minimum over [0, h]: against the cubic at its ends and at
+    numpy's roots of its derivative in [0, h] (to round-off, 1e-14 of values ~ 1)."""
+    h = 0.2
+    a, b, da, db = {
+        "interior": (1.0, 0.8, -5.0, 4.0),
+        "left-end": (0.1, 1.0, 2.0, 3.0),
+        "right-end": (1.0, 0.2, -1.0, -2.0),
+        "quadratic": (0.5, 0.5, -2.0, 2.0),  # symmetric: c3 = 0
+        "monotone": (1.0, -1.0, -10.0, -10.0),
+    }[case]
+    c2, c3 = (float(c) for c in _hermite_coeffs(a, b, da, db, h))
+    p = lambda s: a + da * s + c2 * s**2 + c3 * s**3  # noqa: E731
+    dp = lambda s: da + 2 * c2 * s + 3 * c3 * s**2  # noqa: E731
+    assert abs(p(h) - b) < 1e-14 and abs(dp(h) - db) < 1e-13
+    crit = [r.real for r in np.roots([3 * c3, 2 * c2, da]) if abs(r.imag) < 1e-12 and 0 <= r.real <= h]
+    want = min([p(0.0), p(h)] + [p(r) for r in crit])
+    assert abs(float(_hermite_min(a, b, da, db, h)) - want) < 1e-14
+    assert (len(crit) > 0) == (case in ("interior", "quadratic"))
+    if case == "quadratic":
+        assert c3 == 0.0
+
+
+def test_newton_bracket_converges_and_falls_back_to_bisection():
+    """The safeguarded Newton of the search: the root of cos(s) - 0.3 in [0, 2] to its tolerance
+    (from a start at either end); for atan(10 (s - 0.7)), where Newton's steps from far out
+    overshoot the bracket, the bisection fallback still converges; and an inactive call returns
+    its start without iterating."""
+
+    def f(s):
+        return jnp.cos(s) - 0.3, -jnp.sin(s), -jnp.cos(s)
+
+    tol = 1e-12
+    root = math.acos(0.3)
+    for s0 in (0.0, 2.0, 0.5):
+        s = float(_newton_bracket(f, 0.0, 2.0, 1.0, s0, tol, jnp.asarray(True)))
+        assert abs(s - root) <= 2 * tol
+
+    def g(s):
+        u = 10.0 * (s - 0.7)
+        return jnp.arctan(u), 10.0 / (1 + u**2), -200.0 * u / (1 + u**2) ** 2
+
+    s = float(_newton_bracket(g, 0.0, 5.0, -1.0, 4.9, tol, jnp.asarray(True)))
+    assert abs(s - 0.7) <= 2 * tol
+    assert float(_newton_bracket(f, 0.0, 2.0, 1.0, 0.5, tol, jnp.asarray(False))) == 0.5
+
+
+@pytest.mark.parametrize("K", [1, 5, 8, 32])
+def test_powers_match_repeated_products(K):
+    """`_powers(M, K)` = [M^0, ..., M^K] by doubling, for a batch of matrices, against numpy's
+    matrix_power (|M| ~ 0.3, so the products stay O(1): round-off of K products, 1e-14)."""
+    M = 0.3 * RNG.normal(size=(2, 4, 4))
+    got = np.asarray(_powers(jnp.asarray(M), K))
+    assert got.shape == (2, K + 1, 4, 4)
+    for b in range(2):
+        for k in range(K + 1):
+            assert np.max(np.abs(got[b, k] - np.linalg.matrix_power(M[b], k))) < 1e-14
+
+
+def test_taylor_polynomial_is_the_exponential_over_a_grid_interval():
+    """The search's state within a grid interval, `_horner(TP z, s)` with TP = [A^j/j!]_{j<=12},
+    against scipy's expm: at |A| s up to 2 pi/32 (one grid step) the series' remainder is
+    (2 pi/32)^13/13! ~ 1e-19, so the two agree to round-off (1e-15 relative)."""
+    A = RNG.normal(size=(4, 4))
+    A *= 1.0 / np.linalg.norm(A, 2)
+    z = RNG.normal(size=4)
+    TP = _taylor_table(jnp.asarray(A))
+    for s in (0.0, 0.05, 2 * math.pi / 32):
+        got = np.asarray(_horner(TP @ z, s))
+        want = scipy.linalg.expm(A * s) @ z
+        assert np.max(np.abs(got - want)) < 1e-15 * np.max(np.abs(want)) + 1e-16
+
+
+@pytest.fixture(scope="module")
+def tables():
+    scene = jd.io.reference_scene()
+    model = linear_model(scene)
+    h = _grid_steps(model, scene, 32)
+    return model, _replay_tables(model, h, levels=3)
+
+
+def test_digits_spell_the_segments_steps(tables):
+    """A segment's base-32 digits give back its whole steps; past 32^levels steps the tables
+    do not reach and say so."""
+    model, tb = tables
+    h = float(tb.h[RIGHT])
+    for n in (0, 1, 31, 32, 1000, 32**3 - 1):
+        digits, n_steps, ok = _digits(tb, RIGHT, (n + 0.25) * h)
+        assert int(n_steps) == n and bool(ok)
+        assert sum(int(d) * _K_REPLAY**lvl for lvl, d in enumerate(np.asarray(digits))) == n
+    assert not bool(_digits(tb, RIGHT, (32**3 + 0.5) * h)[2])
+
+
+@pytest.mark.parametrize("regime", [FREE, RIGHT])
+@pytest.mark.parametrize("steps", [0.4, 37.6, 1500.3])
+def test_segment_propagates_and_integrates_exactly(tables, regime, steps):
+    """A segment through the tables (one to three levels of entries and a Taylor remainder)
+    against scipy's expm for the state, and its integral of x1^2 against 8-point Gauss-Legendre
+    on quarter steps of the exact solution (degree 15 on 1/128 of a period: its error is below
+    1e-20). Both agree to the round-off of up to 10^3 small products: measured at most 6e-13
+    relative for the state (a contact decayed over 47 of its periods) and 4e-14 for the
+    integral; the bounds are 1e-11 and 1e-12."""
+    model, tb = tables
+    A = np.asarray(model.A[regime])
+    h = float(tb.h[regime])
+    tau = steps * h
+    z = np.asarray(model.z0).copy()  # (x1, v1, x2, v2, and the constant state that carries d/2)
+    z[:4] = [0.03, -0.2, 0.01, 0.4]
+    zs, ints, ok = _segment(tb, regime, jnp.asarray(z), tau)
+    assert bool(ok)
+    want = scipy.linalg.expm(A * tau) @ z
+    assert np.max(np.abs(np.asarray(zs) - want)) < 1e-11 * np.max(np.abs(want))
+
+    n_sub = int(np.ceil(4 * steps))
+    dt = tau / n_sub
+    x, w = np.polynomial.legendre.leggauss(8)
+    nodes = 0.5 * dt * (1 + x)
+    E_nodes = np.stack([scipy.linalg.expm(A * t) for t in nodes])  # (8, n, n)
+    step = scipy.linalg.expm(A * dt)
+    c = np.asarray(model.c_x1)
+    total, zc = 0.0, z.copy()
+    for _ in range(n_sub):
+        x1 = (E_nodes @ zc) @ c
+        total += 0.5 * dt * np.sum(w * x1**2)
+        zc = step @ zc
+    assert abs(float(ints["x1sq"]) - total) < 1e-12 * total
