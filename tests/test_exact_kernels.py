@@ -1,6 +1,6 @@
 """The exact route's numerical kernels, each against an independent computation: the indexing
-helpers, the polynomial and Hermite kernels of the search, its safeguarded Newton, matrix
-powers and Taylor tables, and the replay's tables against scipy's matrix exponential and a
+helpers, the polynomial and Hermite kernels of the search, its safeguarded Newton and its
+root finder in one grid interval (`_refine`), matrix powers and Taylor tables, and the replay's tables against scipy's matrix exponential and a
 quadrature of the exact solution. (`_any_member` and `_reads_any` are tested in
 test_status.py; the whole route against scipy and closed forms in test_exact.py.)"""
 
@@ -25,7 +25,14 @@ from jaxdamper._routes.exact._kernels import (
     _take,
     _taylor_table,
 )
-from jaxdamper._routes.exact._search import _grid_steps
+from jaxdamper._routes.exact._search import (
+    _CROSSING,
+    _EXCURSION,
+    _GRAZE,
+    _LEAVING,
+    _grid_steps,
+    _refine,
+)
 from jaxdamper._routes.exact._tables import _K_REPLAY, _digits, _replay_tables, _segment
 
 RNG = np.random.default_rng(20261217)
@@ -188,3 +195,53 @@ def test_segment_propagates_and_integrates_exactly(tables, regime, steps):
         total += 0.5 * dt * np.sum(w * x1**2)
         zc = step @ zc
     assert abs(float(ints["x1sq"]) - total) < 1e-12 * total
+
+
+_P = np.polynomial.polynomial
+
+
+_REFINE_CASES = [
+    # a > 0 >= b: the root of 0.5 - s
+    ("crossing", _CROSSING, [[0.5, -1.0]], 0.5, 0),
+    # positive at both ends, an interior minimum below zero: (s - 0.5)^2 - 0.01 enters at 0.4
+    ("graze", _GRAZE, [[0.24, -1.0, 1.0]], 0.4, 0),
+    # the same minimum above zero: no switch
+    ("graze-miss", _GRAZE, [[0.26, -1.0, 1.0]], math.inf, 0),
+    # from a switch at -0.12, up through zero to 0.04 at 0.4 and back down: leaves at 0.6
+    ("excursion", _EXCURSION, [[-0.12, 0.8, -1.0]], 0.6, 0),
+    # the same excursion staying below zero: leaves at once
+    ("excursion-below", _EXCURSION, [[-0.17, 0.8, -1.0]], 0.0, 0),
+    ("leaving", _LEAVING, [[-0.1, -1.0]], 0.0, 0),
+    # the guard is the smaller piece: 0.8 - s against 0.3 - 0.5 s (smaller from s = 0): the
+    # second's root, at 0.6
+    ("second-piece", _CROSSING, [[0.8, -1.0], [0.3, -0.5]], 0.6, 1),
+]
+
+
+# sign -1 on the lone pieces (with two, the guard would be the larger of the negated pieces)
+@pytest.mark.parametrize("case, kind, pieces, want, piece, sign",
+                         [c + (1.0,) for c in _REFINE_CASES] + [c + (-1.0,) for c in _REFINE_CASES if len(c[2]) == 1])
+def test_refine_finds_each_kind_of_switch(case, kind, pieces, want, piece, sign):
+    """`_refine`, the search's root finder in one grid interval, on guards whose switching
+    times are known in closed form: every kind of flag (a crossing, a grazing minimum below and
+    above zero, an excursion from a switch that does or does not rise above zero, leaving at
+    once), the smaller of two pieces, and a guard stored negated (sign -1: the guard is -1 times
+    the smaller stored piece). To the search's tolerance, 1e-12 of the interval."""
+    h = 1.0
+    C = np.zeros((2, 13))
+    C[1, 0] = 1e3  # a lone piece's partner: never the smaller stored piece
+    for i, c in enumerate(pieces):
+        C[i] = 0.0
+        C[i, : len(c)] = np.asarray(c) * sign  # stored so that sign * piece is the guard
+
+    def guard(s):  # the smaller piece at s: its value and rate
+        c = np.asarray(min(pieces, key=lambda c: _P.polyval(s, np.asarray(c))))
+        return _P.polyval(s, c), _P.polyval(s, _P.polyder(c))
+
+    (a, da), (b, db) = guard(0.0), guard(h)
+    root, got_piece = _refine(sign, jnp.asarray(C), h, a, b, da, db, jnp.asarray(kind))
+    if math.isinf(want):
+        assert math.isinf(float(root))
+    else:
+        assert abs(float(root) - want) <= 1e-12 * h
+        assert int(got_piece) == piece

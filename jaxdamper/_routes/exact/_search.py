@@ -23,6 +23,7 @@ scene 1's 200-clearance vmap: the search took 1.72 ms a member that way and take
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -161,14 +162,210 @@ def _event_loop(make_step, consts: _SearchConsts, init: _SearchState) -> _Search
 
 
 
+def _guard_at(sign, s, C):
+    """A guard at time s from its two pieces' polynomials C (2, 13) from a grid state (the guard
+    is the smaller piece, times `sign`): its value, rate, second and third rates, and the active
+    piece."""
+    vals, dvals, ddvals, d3vals = _poly3(C, s)
+    k = (vals[1] < vals[0]).astype(jnp.int64)
+    pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
+    return sign * pick(vals), sign * pick(dvals), sign * pick(ddvals), sign * pick(d3vals), k
+
+
+# what a flagged interval holds for a guard (`_refine`'s `kind`)
+_CROSSING, _GRAZE, _LEAVING, _EXCURSION, _NOT_FLAGGED = 0, 1, 2, 3, -1
+
+
+def _refine(sign, C, h, a, b, da, db, kind):
+    """The switching time in [0, h] of a guard (`sign`, pieces' polynomials C from the interval's
+    grid state; ends a, b with rates da, db), or inf where there is none, and its active piece.
+    kind: `_CROSSING` (a > 0 >= b), `_GRAZE` (an interior minimum of a positive guard: a switch
+    where the minimum is <= 0), `_LEAVING` (a guard <= 0 at a switch's state, falling: the
+    regime is left at once), `_EXCURSION` (a guard <= 0 at a switch's state, rising and back
+    at or below zero by the interval's end: the regime is left where the guard falls back
+    through zero if it rose above it in between, else at once), or `_NOT_FLAGGED` (no root is sought: `_refine_one` discards the result)."""
+    tol = 1e-12 * h
+    c2, c3 = _hermite_coeffs(a, b, da, db, h)
+    # extremum of the cubic as the start for the exact extremum (graze and excursion)
+    disc = jnp.sqrt(jnp.maximum(c2**2 - 3 * c3 * da, 0.0))
+    c3s = jnp.where(c3 != 0, c3, 1e-300)
+    ext0 = jnp.where(
+        jnp.abs(c3) * h > 1e-12 * jnp.abs(c2),
+        (-c2 + jnp.where(kind == _GRAZE, 1.0, -1.0) * disc) / (3 * c3s),
+        -da / jnp.where(c2 != 0, 2 * c2, 1.0),
+    )
+    # root of the cubic in [0, h] for a sign change (Newton on the cubic from the
+    # secant estimate): the exact Newton below then needs two or three iterations
+    cub = lambda s: (a + s * (da + s * (c2 + s * c3)), da + s * (2 * c2 + 3 * s * c3))  # noqa: E731
+    sr = jnp.clip(h * a / jnp.where(a != b, a - b, 1.0), 0.0, h)
+    for _ in range(4):
+        f, df = cub(sr)
+        sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
+    need_ext = (kind == _GRAZE) | (kind == _EXCURSION)
+    dfun = lambda s: _guard_at(sign, s, C)[1:4]  # noqa: E731 (f', f'', f''')
+    s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
+    l_ext = _guard_at(sign, s_ext, C)[0]
+    lo = jnp.where(kind == _EXCURSION, s_ext, 0.0)
+    hi = jnp.where(kind == _GRAZE, s_ext, h)
+    has = jnp.where(kind == _GRAZE, l_ext <= 0, jnp.where(kind == _EXCURSION, l_ext > 0, True))
+    # start the root search at the cubic's root in the bracket (bisection-safe)
+    root0 = jnp.where(kind == _CROSSING, sr, 0.5 * (lo + hi))
+    fun = lambda s: _guard_at(sign, s, C)[0:3]  # noqa: E731
+    need_root = (kind == _CROSSING) | (need_ext & has)
+    root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
+    root = jnp.where(kind == _EXCURSION, jnp.where(l_ext > 0, root, 0.0), root)
+    root = jnp.where(kind == _LEAVING, 0.0, root)
+    has = has | (kind == _EXCURSION)
+    piece = _guard_at(sign, root, C)[4]
+    return jnp.where(has, root, jnp.inf), piece
+
+
+class _Interval(NamedTuple):
+    """A block's first flagged interval (each guard's values at its ends, and its flags): what
+    `_refine_one` reads, and where the search goes on after it."""
+
+    z: jnp.ndarray  # (n,) grid state at its start
+    a: jnp.ndarray  # (2,) the guards at its start
+    b: jnp.ndarray  # (2,) at its end
+    da: jnp.ndarray  # (2,) their rates at its start
+    db: jnp.ndarray  # (2,) at its end
+    kind: jnp.ndarray  # (2,) each guard's kind of flag (`_refine`)
+    flag: jnp.ndarray  # (2,) which guards are flagged
+    t: jnp.ndarray  # its start time
+    t_end: jnp.ndarray  # its end time
+    z_end: jnp.ndarray  # (n,) grid state at its end
+
+
+def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin):
+    """The block of grid states from zc (at time tc, in regime r): whether an interval is
+    flagged, the first flagged one (`_Interval`), and the block's end time and state. `first`:
+    tc is a switch (or t = 0), so the first interval also tests leaving the regime at once."""
+    model, t1 = consts.model, consts.t1
+    dt = _take(consts.dts, r)
+    K = consts.P.shape[1] - 1
+    ks = np.arange(K + 1, dtype=np.float64)
+    Z = mv(_take(consts.P, r), zc)  # (K+1, n)
+    tk = tc + ks * dt
+    ell, dell, ddell = _guard_values(_take(consts.GD, r), _take(model.sign, r), Z)
+    a, b = ell[:-1], ell[1:]
+    da, db = dell[:-1], dell[1:]
+    curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
+    hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(a, b, da, db, dt)
+    cross = (a > 0) & (b <= 0)
+    graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < graze_margin * dt**2 * curv)
+    is0 = (jnp.arange(K) == 0)[:, None] & first
+    immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
+    excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
+    kind = jnp.where(immediate, _LEAVING, jnp.where(excursion, _EXCURSION, jnp.where(cross, _CROSSING, _GRAZE)))
+    flag = (cross | graze | immediate | excursion) & _take(model.valid, r)[None, :]
+    flag = flag & (tk[:-1, None] < t1)
+    # the first flagged interval as a min-reduction (XLA:CPU's argmax, a reduction over
+    # (value, index) pairs, cost 0.2 ms an iteration in a 1000-member sweep, a sixth of the search)
+    first_k = jnp.min(jnp.where(jnp.any(flag, axis=1), jnp.arange(K), K))
+    found = first_k < K
+    k = jnp.minimum(first_k, K - 1)
+    iv = _Interval(z=_take(Z, k), a=_take(a, k), b=_take(b, k), da=_take(da, k), db=_take(db, k),
+                   kind=_take(kind, k), flag=_take(flag, k), t=_take(tk, k), t_end=_take(tk, k + 1),
+                   z_end=_take(Z, k + 1))
+    return found, iv, tk[K], Z[K]
+
+
+def _refine_one(consts: _SearchConsts, r, iv: _Interval, held):
+    """Refine one guard of a flagged interval: guard 0 where it is flagged and not already held
+    (see `_step`), else guard 1. Its root (inf for none), the guard and its active piece."""
+    g = jnp.where(held | ~iv.flag[0], 1, 0)
+    C = jnp.sum(_take(consts.GC, r, g) * iv.z, axis=-1)  # (2 pieces, 13)
+    flag_g = _take(iv.flag, g)
+    root, piece = _refine(_take(consts.model.sign, r, g), C, _take(consts.dts, r), _take(iv.a, g), _take(iv.b, g),
+                          _take(iv.da, g), _take(iv.db, g), jnp.where(flag_g, _take(iv.kind, g), _NOT_FLAGGED))
+    return jnp.where(flag_g, root, jnp.inf), g, piece
+
+
+def _active(c: _SearchState, events: int):
+    return ~c.done & (c.i < events)
+
+
+def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int, graze_margin: float) -> _SearchState:
+    """One iteration of the search: one block from the member's grid state, and the switch in
+    its first flagged interval if there is one. A member that is no longer active (done, or out
+    of event slots) comes back unchanged. `batched`: the body is for `_event_loop`'s batching
+    rule, so it branches nowhere (a batched `lax.cond` is a select that broadcasts every
+    operand, the tables it closes over included, to the batch); a lone trajectory's body
+    refines and evaluates a switch only where there is one."""
+    model, t1 = consts.model, consts.t1
+    E = c.T.shape[0]
+    go = _active(c, events)
+    r = c.r
+    found, iv, t_end, z_end = _scan_block(consts, r, c.t, c.z, c.first, graze_margin)
+    found = found & go
+
+    def skip(r, iv, held):
+        return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
+
+    # a branch on a lone trajectory; in the batched body every member refines (the Newton loops
+    # of members with nothing flagged stop at once). One guard per iteration: where both are
+    # flagged in one interval (rare: a wall's graze candidate beside the other's crossing),
+    # guard 0's root is held and the same block is scanned again (the same values) to refine
+    # guard 1, and the earlier root wins (guard 0 on a tie)
+    refine_one = functools.partial(_refine_one, consts)
+    if batched:
+        root_g, g, p = refine_one(r, iv, c.held)
+    else:
+        root_g, g, p = jax.lax.cond(found, refine_one, skip, r, iv, c.held)
+    both = found & iv.flag[0] & iv.flag[1]
+    hold = both & ~c.held
+    take_held = both & c.held & (c.held_root <= root_g)
+    root = jnp.where(hold, jnp.inf, jnp.where(take_held, c.held_root, root_g))
+    g = jnp.where(take_held, 0, g)
+    p = jnp.where(take_held, c.held_piece, p)
+    t_ev = iv.t + root
+    hit = found & jnp.isfinite(root) & (t_ev <= t1)
+    # the state at the switch, from the grid state by the same Taylor polynomial the root was
+    # found on (the root is converged to 1e-12 of a grid step; the replay's Newton step from its
+    # own matrix exponential then corrects by round-off only)
+    s_ev = jnp.where(hit, root, 0.0)
+
+    def taylor(z_a, s):
+        return _horner(mv(_take(consts.TP, r), z_a), s)
+
+    if batched:
+        zm = taylor(iv.z, s_ev)
+    else:  # (where there is no switch, zm is not used)
+        zm = jax.lax.cond(hit, taylor, lambda z_a, s: jnp.zeros_like(z_a), iv.z, s_ev)
+    zp = mv(_take(model.reset, r, g), zm)
+    # the buffers change in one slot, and only at a switch (no select of whole buffers: under
+    # vmap that cost more than the search itself)
+    i = jnp.minimum(c.i, E - 1)
+    T = _put(c.T, i, jnp.where(hit, t_ev, _take(c.T, i)))
+    Gd = _put(c.Gd, i, jnp.where(hit, g, _take(c.Gd, i)))
+    Pc = _put(c.Pc, i, jnp.where(hit, p, _take(c.Pc, i)))
+    Zs = _put(c.Zs, i, jnp.where(hit, zm, _take(c.Zs, i)))
+    # where to go on: from the switch (a new regime, its first block), after the flagged
+    # interval that held none, or after the block; done once past t1 with nothing found
+    t_next = jnp.where(hit, t_ev, jnp.where(found, iv.t_end, t_end))
+    z_next = jnp.where(hit, zp, jnp.where(found, iv.z_end, z_end))
+    done = ~hit & jnp.where(found, iv.t_end >= t1, t_end >= t1)
+    move = go & ~hold  # a held interval is scanned again from the same state
+    return _SearchState(
+        i=c.i + hit.astype(c.i.dtype),
+        t=jnp.where(move, t_next, c.t),
+        z=jnp.where(move, z_next, c.z),
+        r=jnp.where(hit, _take(model.target, r, g), r),
+        first=jnp.where(move, hit, c.first),
+        done=jnp.where(move, done, c.done),
+        held=jnp.where(go, hold, c.held),
+        held_root=jnp.where(hold, root_g, c.held_root),
+        held_piece=jnp.where(hold, p, c.held_piece),
+        T=T, Gd=Gd, Pc=Pc, Zs=Zs,
+    )
+
+
 def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float) -> Found:
     """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
     `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments."""
-    K = block
     E = _buffer_size(events)
     dts = _grid_steps(model, scene, n_grid)
-    ks = np.arange(K + 1, dtype=np.float64)  # (numpy: the loop below may close over no tracer)
-    P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
+    P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), block)  # (3, K+1, n, n)
     # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
     # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
     # interval the state and every guard are polynomials in the time s since a grid state,
@@ -178,186 +375,10 @@ def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: in
     GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
 
     def make_step(consts: _SearchConsts, batched: bool = False):
-        """The search's loop body and its condition, over `consts` (which an outer
-        vmap may batch: see `_event_loop`). `batched`: the body is for `_event_loop`'s
-        batching rule, so it branches nowhere (a batched `lax.cond` is a select that
-        broadcasts every operand, the tables it closes over included, to the batch); a
-        lone trajectory's body refines and evaluates a switch only where there is one."""
-        model, dts, P, TP, GC, GD, t1 = consts
-
-        def next_event_parts(r):
-            dt = _take(dts, r)
-
-            def ell_at(g, s, C):
-                """Guard g at time s from its pieces' polynomials C (2, 13): value, rate, second
-                rate, active piece (the guard is the smaller piece)."""
-                vals, dvals, ddvals, d3vals = _poly3(C, s)
-                k = (vals[1] < vals[0]).astype(jnp.int64)
-                pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
-                sg = _take(model.sign, r, g)
-                return sg * pick(vals), sg * pick(dvals), sg * pick(ddvals), sg * pick(d3vals), k
-
-            def refine(g, C, h, a, b, da, db, kind):
-                """Root in [0, h] of guard g (pieces' polynomials C from a grid state), or inf.
-                kind: 0 sign change, 1 interior minimum (graze candidate), 2 leaving at once,
-                3 start excursion; -1 not flagged."""
-                tol = 1e-12 * h
-                c2, c3 = _hermite_coeffs(a, b, da, db, h)
-                # extremum of the cubic as the start for the exact extremum (kinds 1 and 3)
-                disc = jnp.sqrt(jnp.maximum(c2**2 - 3 * c3 * da, 0.0))
-                c3s = jnp.where(c3 != 0, c3, 1e-300)
-                ext0 = jnp.where(
-                    jnp.abs(c3) * h > 1e-12 * jnp.abs(c2),
-                    (-c2 + jnp.where(kind == 1, 1.0, -1.0) * disc) / (3 * c3s),
-                    -da / jnp.where(c2 != 0, 2 * c2, 1.0),
-                )
-                # root of the cubic in [0, h] for a sign change (Newton on the cubic from the
-                # secant estimate): the exact Newton below then needs two or three iterations
-                cub = lambda s: (a + s * (da + s * (c2 + s * c3)), da + s * (2 * c2 + 3 * s * c3))  # noqa: E731
-                sr = jnp.clip(h * a / jnp.where(a != b, a - b, 1.0), 0.0, h)
-                for _ in range(4):
-                    f, df = cub(sr)
-                    sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
-                need_ext = (kind == 1) | (kind == 3)
-                dfun = lambda s: ell_at(g, s, C)[1:4]  # noqa: E731 (f', f'', f''')
-                s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
-                l_ext = ell_at(g, s_ext, C)[0]
-                lo = jnp.where(kind == 3, s_ext, 0.0)
-                hi = jnp.where(kind == 1, s_ext, h)
-                has = jnp.where(kind == 1, l_ext <= 0, jnp.where(kind == 3, l_ext > 0, True))
-                # start the root search at the cubic's root in the bracket (bisection-safe)
-                root0 = jnp.where(kind == 0, sr, 0.5 * (lo + hi))
-                fun = lambda s: ell_at(g, s, C)[0:3]  # noqa: E731
-                need_root = (kind == 0) | (need_ext & has)
-                root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
-                root = jnp.where(kind == 3, jnp.where(l_ext > 0, root, 0.0), root)
-                root = jnp.where(kind == 2, 0.0, root)
-                has = has | (kind == 3)
-                piece = ell_at(g, root, C)[4]
-                return jnp.where(has, root, jnp.inf), piece
-
-            def scan_block(tc, zc, first):
-                """The first flagged interval of the block from grid state zc at time tc: whether
-                there is one, what refine needs of it, and the block's end."""
-                Z = mv(_take(P, r), zc)  # (K+1, n)
-                tk = tc + ks * dt
-                ell, dell, ddell = _guard_values(_take(GD, r), _take(model.sign, r), Z)
-                a, b = ell[:-1], ell[1:]
-                da, db = dell[:-1], dell[1:]
-                curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
-                hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(
-                    a, b, da, db, dt
-                )
-                cross = (a > 0) & (b <= 0)
-                graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < graze_margin * dt**2 * curv)
-                is0 = (jnp.arange(K) == 0)[:, None] & first
-                immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
-                excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
-                kind = jnp.where(
-                    immediate, 2, jnp.where(excursion, 3, jnp.where(cross, 0, 1))
-                )
-                flag = (cross | graze | immediate | excursion) & _take(model.valid, r)[None, :]
-                flag = flag & (tk[:-1, None] < t1)
-                # the first flagged interval as a min-reduction (XLA:CPU's argmax, a
-                # reduction over (value, index) pairs, cost 0.2 ms an iteration in a
-                # 1000-member sweep, a sixth of the search)
-                first_k = jnp.min(jnp.where(jnp.any(flag, axis=1), jnp.arange(K), K))
-                found = first_k < K
-                kstar = jnp.minimum(first_k, K - 1)
-                at_k = tuple(_take(x, kstar) for x in (Z, a, b, da, db, kind, flag, tk)) + (
-                    _take(tk, kstar + 1), _take(Z, kstar + 1))
-                return found, at_k, tk[K], Z[K]
-
-            def refine_one(r, at_k, held):
-                """Refine one guard of a flagged interval: guard 0 where it is flagged and
-                not already held (see `body`), else guard 1. Its root (inf for none), the
-                guard and its active piece."""
-                z_a, a_k, b_k, da_k, db_k, kind_k, flag_k = at_k[:7]
-                g = jnp.where(held | ~flag_k[0], 1, 0)
-                C = jnp.sum(_take(GC, r, g) * z_a, axis=-1)  # (2 pieces, 13)
-                flag_g = _take(flag_k, g)
-                root, piece = refine(g, C, dt, _take(a_k, g), _take(b_k, g), _take(da_k, g), _take(db_k, g),
-                                     jnp.where(flag_g, _take(kind_k, g), -1))
-                return jnp.where(flag_g, root, jnp.inf), g, piece
-
-            return scan_block, refine_one
-
-        # one flat loop (the module docstring; `_event_loop` runs it under vmap)
-        def active(c: _SearchState):
-            return ~c.done & (c.i < events)
-
-        def body(c: _SearchState) -> _SearchState:
-            """One block of the search from the member's grid state; a member that is no
-            longer active (done, or out of event slots) comes back unchanged."""
-            go = active(c)
-            r = c.r
-            scan_block, refine_one = next_event_parts(r)
-            found, at_k, t_end, z_end = scan_block(c.t, c.z, c.first)
-            found = found & go
-            t_k, t_k1, z_k1, flag_k = at_k[7], at_k[8], at_k[9], at_k[6]
-
-            def skip(r, at_k, held):
-                return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
-
-            # a branch on a lone trajectory; in the batched body every member refines (the
-            # Newton loops of members with nothing flagged stop at once). One guard per iteration:
-            # where both are flagged in one interval (rare: a wall's graze candidate beside
-            # the other's crossing), guard 0's root is held and the same block is scanned
-            # again (the same values) to refine guard 1, and the earlier root wins (guard 0
-            # on a tie)
-            if batched:
-                root_g, g, p = refine_one(r, at_k, c.held)
-            else:
-                root_g, g, p = jax.lax.cond(found, refine_one, skip, r, at_k, c.held)
-            both = found & flag_k[0] & flag_k[1]
-            hold = both & ~c.held
-            take_held = both & c.held & (c.held_root <= root_g)
-            root = jnp.where(hold, jnp.inf, jnp.where(take_held, c.held_root, root_g))
-            g = jnp.where(take_held, 0, g)
-            p = jnp.where(take_held, c.held_piece, p)
-            t_ev = t_k + root
-            hit = found & jnp.isfinite(root) & (t_ev <= t1)
-            # the state at the switch, from the grid state by the same Taylor polynomial the
-            # root was found on (the root is converged to 1e-12 of a grid step; the replay's
-            # Newton step from its own matrix exponential then corrects by round-off only)
-            s_ev = jnp.where(hit, root, 0.0)
-
-            def taylor(z_a, s):
-                return _horner(mv(_take(TP, r), z_a), s)
-
-            if batched:
-                zm = taylor(at_k[0], s_ev)
-            else:  # (where there is no switch, zm is not used)
-                zm = jax.lax.cond(hit, taylor, lambda z_a, s: jnp.zeros_like(z_a), at_k[0], s_ev)
-            zp = mv(_take(model.reset, r, g), zm)
-            # the buffers change in one slot, and only at a switch (no select of whole
-            # buffers: under vmap that cost more than the search itself)
-            i = jnp.minimum(c.i, E - 1)
-            T = _put(c.T, i, jnp.where(hit, t_ev, _take(c.T, i)))
-            Gd = _put(c.Gd, i, jnp.where(hit, g, _take(c.Gd, i)))
-            Pc = _put(c.Pc, i, jnp.where(hit, p, _take(c.Pc, i)))
-            Zs = _put(c.Zs, i, jnp.where(hit, zm, _take(c.Zs, i)))
-            # where to go on: from the switch (a new regime, its first block), after the
-            # flagged interval that held none, or after the block; done once past t1 with
-            # nothing found
-            t_next = jnp.where(hit, t_ev, jnp.where(found, t_k1, t_end))
-            z_next = jnp.where(hit, zp, jnp.where(found, z_k1, z_end))
-            done = ~hit & jnp.where(found, t_k1 >= t1, t_end >= t1)
-            move = go & ~hold  # a held interval is scanned again from the same state
-            return _SearchState(
-                i=c.i + hit.astype(c.i.dtype),
-                t=jnp.where(move, t_next, c.t),
-                z=jnp.where(move, z_next, c.z),
-                r=jnp.where(hit, _take(model.target, r, g), r),
-                first=jnp.where(move, hit, c.first),
-                done=jnp.where(move, done, c.done),
-                held=jnp.where(go, hold, c.held),
-                held_root=jnp.where(hold, root_g, c.held_root),
-                held_piece=jnp.where(hold, p, c.held_piece),
-                T=T, Gd=Gd, Pc=Pc, Zs=Zs,
-            )
-
-        return body, active
+        """The loop's body and condition over `consts` (which an outer vmap may batch: see
+        `_event_loop`); they close over no tracer."""
+        body = functools.partial(_step, consts, batched=batched, events=events, graze_margin=graze_margin)
+        return body, functools.partial(_active, events=events)
 
     z0 = model.z0
     r0 = initial_regime(model, z0)
