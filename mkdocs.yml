@@ -23,6 +23,7 @@ nav:
   - Performance: performance.md
   - Where the paper and the computation disagree: paper.md
   - What bad input gets: errors.md
+  - Inside jaxdamper: internals.md
   - Notebooks:
       - Quick start: notebooks/01_quickstart.ipynb
       - The paper reproduced: notebooks/02_paper_reproduced.ipynb

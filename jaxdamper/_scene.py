@@ -595,8 +595,8 @@ class Scene(eqx.Module):
         self.structure.check_scene(self)
         if not isinstance(self.forcing, AbstractForcing):
             raise TypeError(
-                "Argument `forcing` must be NoForcing, Harmonic or TimeFunction, "
-                f"but is {type(self.forcing).__name__}."
+                "Argument `forcing` must be a forcing (NoForcing, Harmonic, TimeFunction, SampledForce or "
+                f"WhiteNoise), but is {type(self.forcing).__name__}."
             )
 
     @property

@@ -16,7 +16,7 @@ from ._routes.base import AbstractRoute
 from ._routes.exact import Exact
 from ._scene import SDOF, Scene, WhiteNoise
 from ._contact import unclamped
-from ._validate import traced
+from ._validate import RANGES, traced
 
 
 _MAX_EVENTS = 65536  # the largest buffer simulate grows an Exact(max_events=None) route to
@@ -31,16 +31,29 @@ def default_route(scene: Scene) -> AbstractRoute:
     return Hybrid()
 
 
+_RANGED_PARTS = (  # the parts of a scene whose fields carry declared ranges
+    lambda s: s.structure,
+    lambda s: s.damper,
+    lambda s: unclamped(s.damper.contact),
+    lambda s: s.forcing,
+)
+
+
 def _checked(scene: Scene) -> Scene:
     """Repeat the construction-time range checks (`_validate.RANGES`) for values that were traced
-    under jit."""
-    checks = [(lambda s, k=k: getattr(s.structure, k), k) for k in scene.structure.parameters]
-    checks += [(lambda s, k=k: getattr(s.damper, k), k) for k in scene.damper.parameters]
+    under jit: every array field of the structure, the damper, its contact law (inside a
+    `Clamped`) and the forcing whose range has a bound, and t1. (Fields that must only be finite,
+    such as the initial state, and the beam damper's x0 <= l, are checked at construction only.)"""
+    checks = []
+    for part in _RANGED_PARTS:
+        module = part(scene)
+        for field in dataclasses.fields(module):
+            r = RANGES.get(field.name)
+            value = getattr(module, field.name, None)
+            if r is None or (r.lo is None and r.hi is None) or not eqx.is_inexact_array(value):
+                continue
+            checks.append(((lambda part, name: lambda s: getattr(part(s), name))(part, field.name), field.name))
     checks.append((lambda s: s.t1, "t1"))
-    inner = unclamped(scene.damper.contact)
-    for name in ("omega1", "zeta1", "alpha", "K", "chi"):
-        if hasattr(inner, name):
-            checks.append(((lambda nm: (lambda s: getattr(unclamped(s.damper.contact), nm)))(name), name))
     for path, name in checks:
         scene = eqx.tree_at(path, scene, traced(path(scene), name))
     return scene

@@ -1,4 +1,5 @@
-"""Command line: `jaxdamper simulate | steady | frf | optimise | sensitivity | modes | reproduce | bench`."""
+"""Command line: `jaxdamper simulate | steady | frf | h2 | sweep | optimise | sensitivity | modes |
+reproduce | bench`."""
 
 from __future__ import annotations
 

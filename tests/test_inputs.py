@@ -49,6 +49,19 @@ def test_traced_bad_value_raises_inside_jit():
         jax.jit(rms)(-0.1)
 
 
+def test_traced_forcing_out_of_range_raises_inside_jit():
+    """The traced checks cover the forcing as well as the structure and the damper (a sweep over
+    Omega under jit): a traced Omega <= 0 raises, naming it, where it would otherwise pass into
+    the grid steps and the forcing's states."""
+
+    def rms(w):
+        scene = jd.Scene(jd.SDOF(), jd.ImpactDamper(0.05, 0.1), jd.InitialState(), 1.0, jd.Harmonic(F=1.0, Omega=w))
+        return jd.simulate(scene, n_save=2).rms_x1
+
+    with pytest.raises(Exception, match=r"Argument `Omega` must be > 0.0"):
+        jax.jit(rms)(-1.0)
+
+
 def test_unsupported_route_names_the_alternative():
     scene = jd.Scene(jd.SDOF(), jd.ImpactDamper(0.05, 0.1, jd.HuntCrossley(1e6, 0.1)), jd.InitialState(v1=1.0), 1.0)
     with pytest.raises(NotImplementedError, match=r"exact route needs a piecewise-linear contact law.*Hybrid"):

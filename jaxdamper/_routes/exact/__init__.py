@@ -24,7 +24,7 @@ fixed cost per operation, not arithmetic: small products written as fused elemen
 reductions (`jaxdamper._linalg`); no `lax.cond` or loop inside a segment (under `vmap` a
 batched cond becomes a select that broadcasts its operands, the tables included, to the whole
 batch); and loops compiled whole instead of one runtime "thunk" per operation (the XLA flag
-set in `jaxdamper._tune_xla_cpu`; `python experiments/profile_ops.py` counts 58,490 traced
+set in `jaxdamper._config.configure_xla_cpu`; `python experiments/profile_ops.py` counts 58,490 traced
 events per call of scene 1's RMS objective with XLA's defaults and 456 with it), which is also
 why the tables are built by a `lax.scan` over their levels.
 """

@@ -104,7 +104,7 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
         return (P[:, K], Wn), (P, W)
 
     # a scan over the levels, not a Python loop: XLA:CPU compiles a loop whole (see
-    # `jaxdamper._tune_xla_cpu`), where the unrolled levels ran as some 100 separate kernels
+    # `jaxdamper._config.configure_xla_cpu`), where the unrolled levels ran as some 100 separate kernels
     _, (Ps, Ws) = jax.lax.scan(level, (P1, W1), None, length=L)
     TP = jax.vmap(_taylor_table)(model.A)
     overflow = ("Exact route: the matrix exponential of one grid step overflowed (a regime matrix far "
