@@ -16,7 +16,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._contact import Clamped, KelvinVoigt, Restitution, is_piecewise_linear, unclamped
+from .._contact import Clamped, Restitution, is_piecewise_linear, unclamped
 from .._scene import Harmonic, NoForcing, Scene
 
 FREE, RIGHT, LEFT = 0, 1, 2
@@ -92,25 +92,28 @@ def restitution_matrix(mu, alpha, n):
     return impulse_reset(e2 - e1, mu * e1 - e2, alpha)
 
 
+def unsupported(scene: Scene) -> str | None:
+    """Why the scene has no piecewise-linear model (so the exact route cannot run it), or None:
+    a contact law that is not piecewise linear, or a forcing other than none or `Harmonic`."""
+    law = scene.damper.contact
+    if not is_piecewise_linear(law):
+        inner = f"({type(unclamped(law)).__name__})" if isinstance(law, Clamped) else ""
+        return (f"the exact route needs a piecewise-linear contact law (KelvinVoigt, Clamped(KelvinVoigt), "
+                f"Restitution), not {type(law).__name__}{inner}")
+    if not isinstance(scene.forcing, (NoForcing, Harmonic)):
+        return f"the exact route handles no forcing or Harmonic, not {type(scene.forcing).__name__}"
+    return None
+
+
 def _contact_law(scene: Scene):
-    """(restitution, clamped, Kelvin-Voigt law or None), refusing laws that are not piecewise linear."""
+    """(restitution, clamped, Kelvin-Voigt law or None), refusing scenes without a linear model
+    (`unsupported`)."""
+    reason = unsupported(scene)
+    if reason is not None:
+        raise NotImplementedError(reason + "; use route=Hybrid(...).")
     law = scene.damper.contact
     restitution = isinstance(law, Restitution)
-    clamped = isinstance(law, Clamped)
-    kv = unclamped(law)
-    if not is_piecewise_linear(law):
-        raise NotImplementedError(
-            f"The exact route needs a piecewise-linear contact law (KelvinVoigt, "
-            f"Clamped(KelvinVoigt), Restitution), but the scene has {type(law).__name__}"
-            f"{'(' + type(kv).__name__ + ')' if clamped else ''}; use route=Hybrid(...)."
-        )
-    forcing = scene.forcing
-    if not isinstance(forcing, (NoForcing, Harmonic)):
-        raise NotImplementedError(
-            f"The exact route handles NoForcing and Harmonic forcing, but the scene has "
-            f"{type(forcing).__name__}; use route=Hybrid(...) or Smooth(...)."
-        )
-    return restitution, clamped, (None if restitution else kv)
+    return restitution, isinstance(law, Clamped), (None if restitution else unclamped(law))
 
 
 def assemble(scene, free, c_x1, c_v1, b, g, z0, **fields) -> LinearModel:

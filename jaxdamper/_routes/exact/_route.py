@@ -12,10 +12,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.extend.core import Literal
 
-from ..._contact import KelvinVoigt, is_piecewise_linear
+from ..._contact import KelvinVoigt
 from ..._model import FREE, RIGHT, linear_model
+from ..._model.base import unsupported
 from ..._results import RESULTS, record
-from ..._scene import Harmonic, NoForcing
 from ..base import AbstractRoute
 from ._kernels import _no_tangents
 from ._replay import replay
@@ -104,14 +104,7 @@ class Exact(AbstractRoute):
         return route
 
     def supports(self, scene):
-        if not is_piecewise_linear(scene.damper.contact):
-            return (
-                f"the exact route needs a piecewise-linear contact law (KelvinVoigt, "
-                f"Clamped(KelvinVoigt), Restitution), not {type(scene.damper.contact).__name__}"
-            )
-        if not isinstance(scene.forcing, (NoForcing, Harmonic)):
-            return f"the exact route handles no forcing or Harmonic, not {type(scene.forcing).__name__}"
-        return None
+        return unsupported(scene)
 
     def run(self, scene, ts):
         model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
