@@ -1,6 +1,7 @@
 """The exact route's numerical kernels, each against an independent computation: the indexing
-helpers, the polynomial and Hermite kernels of the search, its safeguarded Newton and its
-root finder in one grid interval (`_refine`), matrix powers and Taylor tables, and the replay's tables against scipy's matrix exponential and a
+helpers, the polynomial and Hermite kernels of the search, its safeguarded Newton and its root
+finder in one grid interval (`_refine`), the guards' values with one piece or two, matrix
+powers and Taylor tables, and the replay's tables against scipy's matrix exponential and a
 quadrature of the exact solution. (`_any_member` and `_reads_any` are tested in
 test_status.py; the whole route against scipy and closed forms in test_exact.py.)"""
 
@@ -31,11 +32,14 @@ from jaxdamper._routes.exact._search import (
     _GRAZE,
     _LEAVING,
     _grid_steps,
+    _guard_at,
+    _guard_values,
     _refine,
 )
 from jaxdamper._routes.exact._tables import _K_REPLAY, _digits, _replay_tables, _segment
 
 RNG = np.random.default_rng(20261217)
+_P = np.polynomial.polynomial
 
 
 def test_take_and_put_match_numpy_indexing():
@@ -62,8 +66,7 @@ def test_poly3_gives_values_and_three_derivatives():
     s = 0.37
     got = _poly3(jnp.asarray(C), s)
     for k, g in enumerate(got):
-        want = np.array([[np.polynomial.polynomial.polyval(s, np.polynomial.polynomial.polyder(c, k)) if k else
-                          np.polynomial.polynomial.polyval(s, c) for c in row] for row in C])
+        want = np.array([[_P.polyval(s, _P.polyder(c, k) if k else c) for c in row] for row in C])
         assert np.max(np.abs(np.asarray(g) - want)) < 1e-13 * max(1.0, np.max(np.abs(want)))
 
 
@@ -197,8 +200,6 @@ def test_segment_propagates_and_integrates_exactly(tables, regime, steps):
     assert abs(float(ints["x1sq"]) - total) < 1e-12 * total
 
 
-_P = np.polynomial.polynomial
-
 
 _REFINE_CASES = [
     # a > 0 >= b: the root of 0.5 - s
@@ -245,3 +246,26 @@ def test_refine_finds_each_kind_of_switch(case, kind, pieces, want, piece, sign)
     else:
         assert abs(float(root) - want) <= 1e-12 * h
         assert int(got_piece) == piece
+
+
+def test_guards_take_one_piece_where_the_two_coincide():
+    """Where a guard's two pieces coincide (the unclamped laws: `LinearModel.clamped` is False)
+    the search evaluates one: `_guard_values` on a block's states and `_guard_at` on a guard's
+    polynomials give bitwise the same values, rates and piece (0) from one piece as from the two
+    identical ones. With distinct pieces the guard is the smaller, and its piece is named."""
+    one = RNG.normal(size=(2, 1, 3, 5))
+    Z = RNG.normal(size=(9, 5))
+    sign = jnp.asarray([-1.0, 1.0])
+    a = _guard_values(jnp.asarray(one), sign, jnp.asarray(Z))
+    b = _guard_values(jnp.asarray(np.concatenate([one, one], axis=1)), sign, jnp.asarray(Z))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    C = RNG.normal(size=(1, 13))
+    for s in (0.0, 0.07):
+        a, b = _guard_at(-1.0, s, jnp.asarray(C)), _guard_at(-1.0, s, jnp.asarray(np.concatenate([C, C])))
+        assert all(np.array_equal(x, y) for x, y in zip(a, b)) and int(a[4]) == 0
+    C2 = np.zeros((2, 13))
+    C2[0, :2] = [1.0, 1.0]  # 1 + s
+    C2[1, :2] = [0.5, 2.0]  # 0.5 + 2 s: the smaller until s = 0.5
+    for s, value, piece in ((0.1, 0.7, 1), (0.9, 1.9, 0)):
+        got = _guard_at(1.0, s, jnp.asarray(C2))
+        assert abs(float(got[0]) - value) < 1e-15 and int(got[4]) == piece

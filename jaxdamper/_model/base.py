@@ -45,6 +45,8 @@ class LinearModel(eqx.Module):
       $z^T P z$.
     - `omega_max`, `mu_eff`: the fastest free frequency and the effective mass ratio at the
       damper (they size the search grid).
+    - `clamped`: whether the guards' second pieces differ from their first (the clamped law's
+      force; otherwise both pieces are the penetration, and the search evaluates one).
     """
 
     A: jnp.ndarray
@@ -67,6 +69,7 @@ class LinearModel(eqx.Module):
     mu_eff: jnp.ndarray
     forced: bool = eqx.field(static=True)
     restitution: bool = eqx.field(static=True)
+    clamped: bool = eqx.field(static=True, default=False)  # whether a guard's two pieces differ
 
     @property
     def n(self):
@@ -162,7 +165,8 @@ def assemble(scene, free, c_x1, c_v1, b, g, z0, **fields) -> LinearModel:
         reset = jnp.broadcast_to(jnp.eye(n), (3, 2, n, n))
     return LinearModel(A=A, pieces=pieces, sign=sign, valid=valid, target=target, reset=reset, z0=z0,
                        k1_over_m=w1sq, c1_over_m=c1m, m=scene.m, c_x1=c_x1, c_v1=c_v1,
-                       forced=isinstance(scene.forcing, Harmonic), restitution=restitution, **fields)
+                       forced=isinstance(scene.forcing, Harmonic), restitution=restitution, clamped=clamped,
+                       **fields)
 
 
 def mechanical_energy(model: LinearModel, z, regime):

@@ -11,16 +11,13 @@ chained through the resets. What the replay checks is its state at each switch a
 search's, to `_CONSISTENT` of the state.
 
 It is a `lax.scan` over chunks of `_CHUNK` event slots, each chunk branch-free inside and
-skipped whole past the last switch. Only the state is sequential: in each chunk, each segment's
-propagator $\Phi_j$ (its table entries times the Taylor remainder, as one matrix) is formed
-before the chunk's events (`_propagator`), a scan carries $z \leftarrow R_j(\Phi_j z)$ with the
-time correction (`_switch`), and the segments' integrals are evaluated after it
-(`_integrals`), from the start states and lengths it returns (which carry the derivatives).
-Keeping the integrals out of the scan halved the cost of a vmapped sweep (3.1 to 1.9 ms per
-trajectory, 200 clearances); forming propagators and integrals in `lax.map` loops rather than
-vmaps over the segments, so that no segment's table entries are materialised, took a lone
-trajectory from 2.5 to 2.0 ms and a 1000-clearance vmap from 409 to 462 per second (one-off
-A/B runs in one process, same values to 2e-16)."""
+skipped whole past the last switch. Each event slot is one step of the sequential scan
+(`_switch`): it propagates the state from the last switch through the segment's table entries
+and Taylor remainder and integrates the segment on the way (`_tables._apply`, the function that
+also gives the states and integrals at the save times), then corrects the switching time's
+tangent and applies the reset. The integrals' derivative in the switching time is the
+integrand at the switch times that tangent. The table entries are read in the scan from
+value-only tables, with their tangents gathered outside it (`_tables._loop_entries`)."""
 
 from __future__ import annotations
 
@@ -30,11 +27,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..._linalg import mm, mv
+from ..._linalg import mv
 from ..._model import FREE, LEFT, RIGHT, V1, V2, LinearModel, mechanical_energy
 from ..._results import RESULTS, record
 from ..._trajectory import EnergyAccount, Impacts, Trajectory
-from ._kernels import _TAYLOR_ORDER, _any_member, _take
+from ._kernels import _any_member, _take
 from ._search import _CHUNK, Found, _grid_steps
 from ._tables import (
     _K_REPLAY,
@@ -64,11 +61,10 @@ class _Carry(NamedTuple):
 
 
 class _Segment(NamedTuple):
-    """One segment (from the previous switch, or t = 0, to event slot j) as the tables read it:
-    the propagators and integrals of a chunk are loops over these."""
+    """One segment (from the previous switch, or t = 0, to event slot j) as the tables read it,
+    from its length in the search (0 past the last event)."""
 
     r: jnp.ndarray  # its regime
-    tau: jnp.ndarray  # its length from the search (0 past the last event)
     digits: jnp.ndarray  # (L,) the length's base-32 digits in steps of the regime's table
     n_steps: jnp.ndarray  # its whole steps
     d_tables: dict  # the tables' tangents at its entries (`_tables._loop_tangents`)
@@ -104,77 +100,49 @@ def _keep_value(value, x):
     return value + (x - jax.lax.stop_gradient(x))
 
 
-def _propagator(tb: _Tables, seg: _Segment):
-    """The segment's propagator Phi = e^{A s} prod_l P_{l, d_l} (n, n), the Taylor remainder
-    e^{A s} as a matrix polynomial, for a chunk's segments before its sequential scan (which
-    then carries only the state: one matrix-vector product per event). In a `lax.map`, not a
-    vmap: a loop compiled whole reads each segment's table entries in place, where a vmap would
-    materialise them for every segment (under a sweep's vmap, for every segment of every
-    member: about 1.8 MB each)."""
-    Pe, _, TPr, _ = _loop_entries(tb, seg.r, seg.digits, seg.d_tables)  # (`_integrals` reads them again)
-    s = seg.tau - seg.n_steps * _take(tb.h, seg.r)
-    R = TPr[-1]
-    for jj in range(_TAYLOR_ORDER - 1, -1, -1):
-        R = R * s + TPr[jj]
-    Phi = Pe[0]
-    for lvl in range(1, len(Pe)):
-        Phi = mm(Pe[lvl], Phi)
-    return mm(R, Phi)
-
-
-def _switch(target, carry: _Carry, inp) -> tuple[_Carry, _Switch]:
-    """One event slot of the sequential scan: the state at the switch from the previous one by
-    the segment's propagator `Phi`, the switching time's tangent, the reset. `target` (3, 2):
-    the regime each guard leads to."""
-    ev, Phi = inp
+def _switch(tb: _Tables, target, carry: _Carry, inp) -> tuple[_Carry, tuple[_Switch, dict]]:
+    """One event slot of the sequential scan: the segment from the last switch (the state through
+    its table entries and Taylor remainder, and its integrals, by `_tables._apply`), the
+    switching time's tangent, the reset. `target` (3, 2): the regime each guard leads to. An
+    idle slot (past the last event) repeats the carry and integrates nothing."""
+    ev, seg = inp
     ok = ev.valid
+    # the segment's length: its value is the search's (ev.t and carry.t hold the search's times
+    # as values); its derivative is minus the previous switching time's, and the Taylor
+    # remainder's polynomial in it carries that into the state (A z dt) and the integrals
     tau = jnp.where(ok, ev.t - carry.t, 0.0)
-    # the state at the switch: its value is Phi z_prev; its derivative in the segment's
-    # length (through the previous switch's time) is A z, added with a zero value
-    zm = mv(Phi, carry.z)
-    zm = zm + mv(ev.A, jax.lax.stop_gradient(zm)) * (tau - jax.lax.stop_gradient(tau))
-    # ev.t is the search's converged time, so this correction is ~round-off in value; its
-    # derivative is the implicit-function-theorem sensitivity of the switching time. The
-    # values are the search's own (one trajectory, computed once): two computations of an
-    # ill-conditioned impact sequence that differ at round-off would separate.
-    # every step of the scan does the (cheap, branch-free) work and the idle steps
-    # beyond n_events are masked: a lax.cond here would, under vmap, broadcast the
-    # tables to the batch at every step (jax turns a batched cond into a select)
+    Pe, We, TPr, Qr = _loop_entries(tb, seg.r, seg.digits, seg.d_tables)
+    zm, ints = _apply(tb, seg.r, carry.z, tau, Pe, We, jnp.where(ok, seg.n_steps, 0.0), TPr, Qr)
+    # ev.t is the search's converged time, so the correction below is ~round-off in value; its
+    # derivative is the implicit-function-theorem sensitivity of the switching time. The values
+    # are the search's own (one trajectory, computed once): two computations of an
+    # ill-conditioned impact sequence that differ at round-off would separate
     dz = mv(ev.A, zm)
     ell, dell = jnp.sum(ev.a * zm), jnp.sum(ev.a * dz)
     use = ok & (dell != 0)
-    # the Newton step's tangent only (its value is zero: the search's converged time is
-    # the value): dt/dtheta = -(dl/dtheta)/l', whatever the guard's round-off at the
-    # replay's own state. With the value in the step, a slow exit (a stuck mass whose
-    # clamped force falls through zero at l' ~ 1e-8, omega1/omega = 1e4) made the
-    # round-off of l look like a correction of 4e-3 of a grid step
+    # the Newton step's tangent only (its value is zero: the search's converged time is the
+    # value): dt/dtheta = -(dl/dtheta)/l', whatever the guard's round-off at the replay's own
+    # state. With the value in the step, a slow exit (a stuck mass whose clamped force falls
+    # through zero at l' ~ 1e-8, omega1/omega = 1e4) made the round-off of l look like a
+    # correction of 4e-3 of a grid step
     ell_t = ell - jax.lax.stop_gradient(ell)
     dt = jnp.where(use, -ell_t / jnp.where(use, dell, 1.0), 0.0)
-    # the check on the value: the replay's propagation (table products) reproduces the
-    # search's state (grid products) at the switch, relative to the state's size
+    # the check on the value: the replay's propagation (table products) reproduces the search's
+    # state (grid products) at the switch, relative to the state's size
     zm_sg = jax.lax.stop_gradient(zm)
     scale = jnp.maximum(jnp.max(jnp.abs(ev.z_search)), jnp.max(jnp.abs(jax.lax.stop_gradient(carry.z))))
     consistent = jnp.max(jnp.abs(zm_sg - ev.z_search)) <= _CONSISTENT * scale
+    # the integrals' derivative in the switching time: the integrand at the switch times its
+    # tangent (dt's value is zero)
+    ints = {name: v + jnp.sum(Qr[name] * (zm_sg[:, None] * zm_sg[None, :])) * dt for name, v in ints.items()}
     zm = zm + dt * dz
     t_e = jnp.where(ok, _keep_value(ev.t, carry.t + tau + dt), carry.t)
     zm = jnp.where(ok, _keep_value(ev.z_search, zm), zm)
     zp = mv(ev.reset, zm)
     rn = _take(target, carry.r, ev.guard)
-    new = _Carry(
-        t=jnp.where(ok, t_e, carry.t),
-        z=jnp.where(ok, zp, carry.z),
-        r=jnp.where(ok, rn, carry.r),
-    )
-    return new, _Switch(t=t_e, zm=zm, zp=zp, r_from=carry.r, r_to=rn, consistent=consistent | ~ok,
-                        reach=ev.reach | ~ok)
-
-
-def _integrals(tb: _Tables, args):
-    """The segment's integrals {form: ()} from its start state z and its length tau (both
-    carrying the derivatives); zero where the slot holds no event."""
-    seg, z, tau, ok = args
-    Pe, We, TPr, Qr = _loop_entries(tb, seg.r, seg.digits, seg.d_tables)
-    return _apply(tb, seg.r, z, tau, Pe, We, jnp.where(ok, seg.n_steps, 0.0), TPr, Qr)[1]
+    new = _Carry(t=jnp.where(ok, t_e, carry.t), z=jnp.where(ok, zp, carry.z), r=jnp.where(ok, rn, carry.r))
+    sw = _Switch(t=t_e, zm=zm, zp=zp, r_from=carry.r, r_to=rn, consistent=consistent | ~ok, reach=ev.reach | ~ok)
+    return new, (sw, ints)
 
 
 def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switch, dict]]:
@@ -184,29 +152,20 @@ def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switc
     ev, seg = xc
     C = ev.t.shape[0]
 
-    def run_chunk(carry):
-        # the chunk's propagators, its events in sequence, then its segments' integrals
-        # from their start states and lengths (which carry the derivatives through the
-        # switches): segment j starts at event j-1 (the chunk's first, at the carry)
-        Phi = jax.lax.map(functools.partial(_propagator, tb), seg)
-        new, sw = jax.lax.scan(functools.partial(_switch, target), carry, (ev, Phi))
-        z_start = jnp.concatenate([carry.z[None], sw.zp[:-1]])
-        t_start = jnp.concatenate([carry.t[None], sw.t[:-1]])
-        ints = jax.lax.map(functools.partial(_integrals, tb),
-                           (seg, z_start, jnp.where(ev.valid, sw.t - t_start, 0.0), ev.valid))
-        return new, (sw, ints)
+    def run(carry):
+        return jax.lax.scan(functools.partial(_switch, tb, target), carry, (ev, seg))
 
     def skip(carry):
         # what idle slots give: no time passes, the state and regime stay, consistency
-        # holds, no integral (all masked downstream anyway); in `run_chunk`'s dtypes,
-        # written out so that the chunk is traced once
+        # holds, no integral (all masked downstream anyway); in `run`'s dtypes, written out
+        # so that the chunk is traced once
         zz = jnp.broadcast_to(carry.z, (C,) + carry.z.shape)
         rr = jnp.broadcast_to(carry.r, (C,))
         yes = jnp.ones((C,), bool)
         sw = _Switch(t=jnp.broadcast_to(carry.t, (C,)), zm=zz, zp=zz, r_from=rr, r_to=rr, consistent=yes, reach=yes)
         return carry, (sw, {name: jnp.zeros((C,), carry.t.dtype) for name in tb.Q})
 
-    return jax.lax.cond(_any_member(ev.valid[0]), run_chunk, skip, carry)
+    return jax.lax.cond(_any_member(ev.valid[0]), run, skip, carry)
 
 
 def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, throw: bool, result):
@@ -221,8 +180,7 @@ def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, thro
     tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), L)
 
     # the regime before each event and each segment's length, from the search (which fixed
-    # the times); the table entries are read in their own loops (`_propagator`,
-    # `_integrals`), not in the sequential scan, which carries only the state
+    # the times)
     def regimes(r, g):
         return _take(model.target, r, g), r
 
@@ -232,8 +190,7 @@ def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, thro
 
     # each segment's table digits, and the tables' derivatives at its entries (`_entry_tangents`)
     digits, n_steps, seg_reach = jax.vmap(lambda r, tau: _digits(tb, r, tau))(r_before, tau_s)
-    segs = _Segment(r=r_before, tau=tau_s, digits=digits, n_steps=n_steps,
-                    d_tables=_loop_tangents(tb, r_before, digits))
+    segs = _Segment(r=r_before, digits=digits, n_steps=n_steps, d_tables=_loop_tangents(tb, r_before, digits))
     # the regime's matrix, the switching guard's piece and the reset at each event, gathered
     # here rather than in the loop (where a gather's cotangent is a whole table per step;
     # see `_entry_tangents`). The regime before event j is r_before[j] wherever j is an event
@@ -241,16 +198,10 @@ def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, thro
                  a=model.pieces[r_before, Gd, Pc], reset=model.reset[r_before, Gd])
 
     z0 = model.z0
-    # the replay runs over chunks of _CHUNK events; a chunk forms its propagators, runs its
-    # events and integrates its segments, and a chunk with no event is skipped by a
+    # the replay runs over chunks of _CHUNK events, and a chunk with no event is skipped by a
     # lax.cond (forward and backward), so that the cost follows n_events, not max_events.
     # The chunk is rematerialised in reverse mode (`jax.checkpoint`): a skipped chunk would
-    # otherwise write zeros for every residual of a run one. Scene 1 (134 switches), against
-    # the propagators and integrals as loops over all slots (*one-off* A/B, one process):
-    # forward 1.00 -> 0.94 ms at 256 slots and 1.58 -> 1.02 ms at 1024, value and
-    # gradient 1.55 -> 1.39 and 4.64 -> 1.68 ms (136 slots: 1.20 -> 1.30 ms); a
-    # 200-clearance sweep 1460 -> 1787/s one at a time and 1169 -> 1403/s as one vmap,
-    # with gradients in (d, zeta1, x20) 305 -> 379/s and 140 -> 174/s
+    # otherwise write zeros for every residual of a run one (performance page, item 8)
     n_chunks = E // _CHUNK
     xs_c = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks, _CHUNK) + x.shape[1:]), (evs, segs))
     chunk = functools.partial(_chunk, tb, model.target)

@@ -64,11 +64,14 @@ def _grid_steps(model: LinearModel, scene, n_grid):
 
 def _guard_values(GD, sign, Z):
     """Guard values, rates and second rates at states Z (k, n) of one regime: each (k, 2).
-    GD (2 guards, 2 pieces, 3, n) holds the pieces' rows for the value and its two rates; a
-    guard is the smaller of its two pieces."""
-    W = jnp.sum(GD[None] * Z[:, None, None, None, :], axis=-1)  # (k, 2, 2, 3)
-    second = W[:, :, 1, 0] < W[:, :, 0, 0]
-    W = jnp.where(second[..., None], W[:, :, 1], W[:, :, 0])  # (k, 2, 3)
+    GD (2 guards, P pieces, 3, n) holds the pieces' rows for the value and its two rates; a
+    guard is the smaller of its pieces (P = 1 where they coincide: `LinearModel.clamped`)."""
+    W = jnp.sum(GD[None] * Z[:, None, None, None, :], axis=-1)  # (k, 2, P, 3)
+    if W.shape[2] == 1:
+        W = W[:, :, 0]
+    else:
+        second = W[:, :, 1, 0] < W[:, :, 0, 0]
+        W = jnp.where(second[..., None], W[:, :, 1], W[:, :, 0])  # (k, 2, 3)
     return sign * W[..., 0], sign * W[..., 1], sign * W[..., 2]
 
 
@@ -103,8 +106,8 @@ class _SearchConsts(NamedTuple):
     dts: jnp.ndarray  # (3,) grid step per regime
     P: jnp.ndarray  # (3, block+1, n, n) grid propagators e^{A_r k dt_r}
     TP: jnp.ndarray  # (3, 13, n, n) Taylor tables A_r^j / j!
-    GC: jnp.ndarray  # (3, 2, 2, 13, n) guard pieces' Taylor rows
-    GD: jnp.ndarray  # (3, 2, 2, 3, n) their rows for the value and two rates
+    GC: jnp.ndarray  # (3, 2, P, 13, n) guard pieces' Taylor rows (P = 1 or 2)
+    GD: jnp.ndarray  # (3, 2, P, 3, n) their rows for the value and two rates
     t1: jnp.ndarray
 
 
@@ -163,12 +166,16 @@ def _event_loop(make_step, consts: _SearchConsts, init: _SearchState) -> _Search
 
 
 def _guard_at(sign, s, C):
-    """A guard at time s from its two pieces' polynomials C (2, 13) from a grid state (the guard
-    is the smaller piece, times `sign`): its value, rate, second and third rates, and the active
-    piece."""
+    """A guard at time s from its pieces' polynomials C (P, 13) from a grid state (the guard is
+    the smaller piece, times `sign`; P = 1 where the pieces coincide): its value, rate, second
+    and third rates, and the active piece."""
     vals, dvals, ddvals, d3vals = _poly3(C, s)
-    k = (vals[1] < vals[0]).astype(jnp.int64)
-    pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
+    if C.shape[0] == 1:
+        k = jnp.zeros((), jnp.int64)
+        pick = lambda x: x[0]  # noqa: E731
+    else:
+        k = (vals[1] < vals[0]).astype(jnp.int64)
+        pick = lambda x: jnp.where(k == 1, x[1], x[0])  # noqa: E731
     return sign * pick(vals), sign * pick(dvals), sign * pick(ddvals), sign * pick(d3vals), k
 
 
@@ -183,7 +190,8 @@ def _refine(sign, C, h, a, b, da, db, kind):
     where the minimum is <= 0), `_LEAVING` (a guard <= 0 at a switch's state, falling: the
     regime is left at once), `_EXCURSION` (a guard <= 0 at a switch's state, rising and back
     at or below zero by the interval's end: the regime is left where the guard falls back
-    through zero if it rose above it in between, else at once), or `_NOT_FLAGGED` (no root is sought: `_refine_one` discards the result)."""
+    through zero if it rose above it in between, else at once), or `_NOT_FLAGGED` (no root is
+    sought: `_refine_one` discards the result)."""
     tol = 1e-12 * h
     c2, c3 = _hermite_coeffs(a, b, da, db, h)
     # extremum of the cubic as the start for the exact extremum (graze and excursion)
@@ -274,7 +282,7 @@ def _refine_one(consts: _SearchConsts, r, iv: _Interval, held):
     """Refine one guard of a flagged interval: guard 0 where it is flagged and not already held
     (see `_step`), else guard 1. Its root (inf for none), the guard and its active piece."""
     g = jnp.where(held | ~iv.flag[0], 1, 0)
-    C = jnp.sum(_take(consts.GC, r, g) * iv.z, axis=-1)  # (2 pieces, 13)
+    C = jnp.sum(_take(consts.GC, r, g) * iv.z, axis=-1)  # (P pieces, 13)
     flag_g = _take(iv.flag, g)
     root, piece = _refine(_take(consts.model.sign, r, g), C, _take(consts.dts, r), _take(iv.a, g), _take(iv.b, g),
                           _take(iv.da, g), _take(iv.db, g), jnp.where(flag_g, _take(iv.kind, g), _NOT_FLAGGED))
@@ -370,8 +378,10 @@ def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: in
     # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
     # interval the state and every guard are polynomials in the time s since a grid state,
     # each a single contraction with that state (no chains of small products in the loop)
+    # (one piece per guard where the two coincide: the unclamped laws, `LinearModel.clamped`)
     TP = jax.vmap(_taylor_table)(model.A)  # (3, 13, n, n)
-    GC = jnp.sum(model.pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, 2, 13, n)
+    pieces = model.pieces if model.clamped else model.pieces[:, :, :1]
+    GC = jnp.sum(pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, P, 13, n)
     GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
 
     def make_step(consts: _SearchConsts, batched: bool = False):
