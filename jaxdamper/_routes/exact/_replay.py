@@ -41,6 +41,7 @@ from ._tables import (
     _digits,
     _loop_entries,
     _loop_tangents,
+    _quad,
     _replay_tables,
     _segment,
     _Tables,
@@ -134,7 +135,7 @@ def _switch(tb: _Tables, target, carry: _Carry, inp) -> tuple[_Carry, tuple[_Swi
     consistent = jnp.max(jnp.abs(zm_sg - ev.z_search)) <= _CONSISTENT * scale
     # the integrals' derivative in the switching time: the integrand at the switch times its
     # tangent (dt's value is zero)
-    ints = {name: v + jnp.sum(Qr[name] * (zm_sg[:, None] * zm_sg[None, :])) * dt for name, v in ints.items()}
+    ints = {name: v + _quad(Qr[name], zm_sg) * dt for name, v in ints.items()}
     zm = zm + dt * dz
     t_e = jnp.where(ok, _keep_value(ev.t, carry.t + tau + dt), carry.t)
     zm = jnp.where(ok, _keep_value(ev.z_search, zm), zm)
