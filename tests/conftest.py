@@ -47,6 +47,14 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: rank.get(module(item), len(rank)))  # stable: a module stays in order
 
 
+def pytest_configure(config):
+    folder = os.environ.get("JAXDAMPER_COMPILE_LOG")
+    if folder:  # what each test compiles (tests/_compile_log.py)
+        from _compile_log import CompileLog
+
+        config.pluginmanager.register(CompileLog(folder), "jaxdamper_compile_log")
+
+
 _SUITE_SETTING = None  # the suite's `jax_disable_most_optimizations`, read at the first test
 
 
