@@ -67,7 +67,7 @@ def main():
     p.add_argument("logs", help="the folder JAXDAMPER_COMPILE_LOG named")
     args = p.parse_args()
     out = summarise(args.logs)
-    save_json(args.out, "suite_compiles", out)
+    save_json(args.out, "suite_compiles.json", out)
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, key, title in ((axes[0], "by_function", "by jitted function"), (axes[1], "by_module", "by test module")):
@@ -79,7 +79,7 @@ def main():
     fig.suptitle(f"test suite: {out['seconds']:.0f} s of XLA compile in {out['compiles']} compilations "
                  f"({out['repeat_within_module_s'] + out['repeat_across_modules_s']:.0f} s repeats)", fontsize=10)
     fig.tight_layout()
-    save_figure(fig, args.out, "suite_compiles")
+    save_figure(fig, args.out, "suite_compiles.png")
     print(f"{out['seconds']:.0f} s of compile; {out['by_function'][0]['name']} "
           f"{out['by_function'][0]['seconds']:.0f} s in {out['by_function'][0]['compiles']} compiles; repeats "
           f"{out['repeat_within_module_s']:.0f} s within modules, {out['repeat_across_modules_s']:.0f} s across")

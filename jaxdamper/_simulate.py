@@ -117,6 +117,9 @@ def simulate(scene: Scene, route: AbstractRoute | None = None, *, ts=None, n_sav
         if ts.ndim != 1 or ts.shape[0] < 1:
             raise ValueError(f"Argument `ts` must be a 1-d array of save times, but has shape {ts.shape}.")
     traced_scene = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(scene))
+    if isinstance(route, Exact) and not (traced_scene or isinstance(ts, jax.core.Tracer)):
+        # outside jit every output is returned, so no form is dropped: stack them (one program)
+        route = dataclasses.replace(route, stack_forms=True)
     if not (isinstance(route, Exact) and route.max_events is None) or traced_scene:
         return _run(route, scene, ts)  # under jit the failure is not known here: one size
     # the event buffer sizes itself: grow it fourfold on overflow and rerun

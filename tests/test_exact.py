@@ -279,3 +279,30 @@ def test_entry_tangents_carry_the_gathers_derivative():
     assert float(split(0.3)) == float(direct(0.3))
     np.testing.assert_allclose(jax.jvp(split, (0.3,), (1.0,))[1], jax.jvp(direct, (0.3,), (1.0,))[1], rtol=1e-14)
     np.testing.assert_allclose(jax.vmap(jax.grad(split))(thetas), jax.vmap(jax.grad(direct))(thetas), rtol=1e-14)
+
+
+def test_stacked_forms_give_the_separate_forms_trajectory(ref5, monkeypatch):
+    """`simulate` outside jit stacks the six quadratic forms (`Exact(stack_forms=True)`): the
+    same arithmetic per form as the separate arrays a jitted metric uses, vectorised over a
+    form axis. Every output agrees to 1e-14 relative (float64 round-off of the same sums
+    fused differently; measured bitwise equal on scene 1, the forced scene and the beam)."""
+    import equinox as eqx
+
+    from jaxdamper._routes.exact import _route
+
+    route = jd.Exact(max_events=256).prepare(ref5)
+    ts = jnp.linspace(0.0, 1.0, 7) * ref5.t1  # a save-time count no other test compiles
+    assert not route.stack_forms
+    separate = eqx.filter_jit(lambda s, ts: route.run(s, ts))(ref5, ts)
+    seen = []
+    replay = _route.replay
+    monkeypatch.setattr(_route, "replay", lambda *a, **k: seen.append(k["stacked"]) or replay(*a, **k))
+    stacked = jd.simulate(ref5, route, ts=ts)
+    assert seen == [True]  # simulate, called outside jit, asked for the stacked forms
+    for a, b in zip(jax.tree_util.tree_leaves(separate), jax.tree_util.tree_leaves(stacked)):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(b, a, rtol=1e-14, atol=1e-300, equal_nan=True)
+        else:
+            np.testing.assert_array_equal(b, a)
+    assert float(separate.int_energy) > 0 and int(separate.n_events) > 0

@@ -44,6 +44,7 @@ from ._tables import (
     _quad,
     _replay_tables,
     _segment,
+    _unstack,
     _Tables,
 )
 
@@ -164,21 +165,22 @@ def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switc
         rr = jnp.broadcast_to(carry.r, (C,))
         yes = jnp.ones((C,), bool)
         sw = _Switch(t=jnp.broadcast_to(carry.t, (C,)), zm=zz, zp=zz, r_from=rr, r_to=rr, consistent=yes, reach=yes)
-        return carry, (sw, {name: jnp.zeros((C,), carry.t.dtype) for name in tb.Q})
+        return carry, (sw, {g: jnp.zeros((C, len(names)), carry.t.dtype) for g, names in tb.groups.items()})
 
     return jax.lax.cond(_any_member(ev.valid[0]), run, skip, carry)
 
 
-def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, throw: bool, result):
+def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, throw: bool, result,
+           stacked: bool = False):
     """The trajectory at the save times `ts`, its impacts and its integrals from the search's
     events `found`, with `levels` table levels. `t1` and `result` carry the statuses recorded so
     far (`_results.record`); the replay adds the tables' reach and its consistency with the
-    search. Returns `(trajectory, result)`."""
+    search. `stacked`: the integrals' forms as one group (`_tables`). Returns `(trajectory, result)`."""
     r0, T, Gd, Pc, Zs, n_ev = found.r0, found.T, found.Gd, found.Pc, found.Zs, found.n_events
     E = T.shape[0]  # a multiple of _CHUNK; entries past max_events stay empty
     valid = jnp.arange(E) < n_ev
     L = levels
-    tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), L)
+    tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), L, stacked)
 
     # the regime before each event and each segment's length, from the search (which fixed
     # the times)
@@ -210,7 +212,7 @@ def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, thro
     flat = lambda y: y.reshape((E,) + y.shape[2:])  # noqa: E731
     sw = jax.tree_util.tree_map(flat, sw_c)
     te, zm, zp, rfrom, rto = sw.t, sw.zm, sw.zp, sw.r_from, sw.r_to
-    Iseg = jax.tree_util.tree_map(flat, I_c)
+    Iseg = _unstack(tb, jax.tree_util.tree_map(flat, I_c))  # {form name: (E,)}
     _, I_last, last_reach = _segment(tb, last.r, last.z, t1 - last.t)
     # segment j runs from start j (t=0 or event j-1) to event j (or t1)
     quad = {name: jnp.concatenate([jnp.where(valid, Iseg[name], 0.0), jnp.zeros(1)]).at[n_ev].set(I_last[name])

@@ -55,6 +55,12 @@ class Exact(AbstractRoute):
       exactly the linear system of Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the
       horizon is then one matrix exponential, and no impacts are recorded (the walls coincide;
       every zero crossing of y would be one). Setting it by hand for any other scene is refused.
+    - `stack_forms`: integrate the six quadratic forms (x1^2, tip^2, energy, the two
+      dissipation rates, external power) as one stacked array (default False: each its own,
+      so that a jitted metric computes only the ones it reads). `simulate` sets it where it is
+      called outside jit, which returns every output: the stacked program compiles once where
+      the separate ones compile six times (scene 1's trajectory, XLA's compile 6.2 -> 3.6 s
+      with the test suite's settings, *one-off*).
     """
 
     n_grid: int = eqx.field(static=True, default=32)
@@ -64,6 +70,7 @@ class Exact(AbstractRoute):
     linear: bool = eqx.field(static=True, default=False)
     throw: bool = eqx.field(static=True, default=True)
     levels: int | None = eqx.field(static=True, default=None)
+    stack_forms: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         if self.n_grid < 8:
@@ -140,7 +147,8 @@ class Exact(AbstractRoute):
                 "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall "
                 "restitution rule cannot start from.",
             )
-        traj, result = replay(model, scene, ts, t1, found, levels=self.table_levels, throw=self.throw, result=result)
+        traj, result = replay(model, scene, ts, t1, found, levels=self.table_levels, throw=self.throw, result=result,
+                              stacked=self.stack_forms)
         return self.finish(traj, result)
 
 

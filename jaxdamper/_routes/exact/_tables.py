@@ -7,9 +7,13 @@ with no loop, branch or matrix exponential per segment (`_replay_tables`, `_appl
 Integrals of quadratic forms (the RMS of $x_1$, dissipated energies, external work) are exact:
 over one step $h$, $\int_0^h e^{A^\top t} Q e^{A t} dt$ comes from one exponential of the block
 matrix $\begin{bmatrix}-A^\top & Q\\0 & A\end{bmatrix}h$ (Van Loan 1978); longer spans are
-sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre. Each form
-is its own array from the tables to the sums (`_forms`), so that a jitted metric computes only
-the forms it reads."""
+sums of congruent copies of it, and the remainder is integrated by Gauss-Legendre.
+
+The forms travel in *groups*, each an array with a form axis F just before the matrix axes.
+Under a jitted metric each form is its own group (F = 1) from the tables to the sums, so that
+dead-code elimination drops the forms the metric does not read; where every output is kept
+(`simulate` called outside jit) the six are one group (F = 6), which XLA compiles once instead
+of six times (`Exact(stack_forms=...)`)."""
 
 from __future__ import annotations
 
@@ -40,9 +44,15 @@ class _Tables(eqx.Module):
 
     h: jnp.ndarray  # (3,) step per regime
     P: jnp.ndarray  # (L, 3, K+1, n, n): level l, entry k = e^{A k K^l h}
-    W: dict  # form name -> (L, 3, K+1, n, n): int_0^{k K^l h} e^{A^T t} Q_f e^{A t} dt
+    W: dict  # group -> (L, 3, K+1, F, n, n): int_0^{k K^l h} e^{A^T t} Q_f e^{A t} dt
     TP: jnp.ndarray  # (3, 13, n, n) A^j / j!
-    Q: dict  # form name -> (3, n, n), the quadratic form per regime
+    Q: dict  # group -> (3, F, n, n), the group's quadratic forms per regime
+    groups: dict = eqx.field(static=True)  # group -> the names of its F forms, in order
+
+
+def _unstack(tb: _Tables, by_group):
+    """{form name: value} from {group: values with the form axis last}."""
+    return {name: v[..., i] for g, v in by_group.items() for i, name in enumerate(tb.groups[g])}
 
 
 def _forms(model: LinearModel):
@@ -63,7 +73,7 @@ def _forms(model: LinearModel):
     return Q
 
 
-def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
+def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool = False) -> _Tables:
     r"""Tables that make every segment of the replay a handful of matrix-vector products.
 
     A segment of length $\tau = (\sum_l d_l K^l)h + s$ (base-K digits $d_l$, $0 \le s < h$)
@@ -75,10 +85,16 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
     for the cancellation that long Van Loan segments suffer; longer integrals are sums of
     congruent copies, so nothing cancels. All of it is differentiable in $A$ (the parameters).
     `levels` tables reach $K^{levels}$ steps; every level costs every segment a matrix-vector
-    product and a quadratic form per integral, so `Exact.prepare` sizes them to the horizon."""
+    product and a quadratic form per integral, so `Exact.prepare` sizes them to the horizon.
+    `stacked`: the six forms as one group (see the module docstring), else one group each."""
     K, L = _K_REPLAY, levels
     n = model.n
-    Q = _forms(model)
+    forms = _forms(model)
+    if stacked:
+        groups = {"all": _FORMS}
+    else:
+        groups = {name: (name,) for name in _FORMS}
+    Q = {g: jnp.stack([forms[name] for name in names], axis=1) for g, names in groups.items()}  # (3, F, n, n)
     h = jax.lax.stop_gradient(h)  # the step only organises the tables; results do not depend on it
     P1 = jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, h)  # (3, n, n)
 
@@ -90,17 +106,19 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
         F = expm(jnp.concatenate([top, bot], axis=0) * dt, _STEP_SQUARINGS)
         return c * mm(F[n:, n:].T, F[:n, n:])
 
-    W1 = {name: jax.vmap(w_step)(model.A, Qf, h) for name, Qf in Q.items()}  # each (3, n, n)
+    w_forms = jax.vmap(w_step, in_axes=(None, 0, None))  # over a group's forms
+    W1 = {g: jax.vmap(w_forms)(model.A, Qg, h) for g, Qg in Q.items()}  # each (3, F, n, n)
 
     def level(carry, _):
         P1, W1 = carry
         P = _powers(P1, K)  # (3, K+1, n, n)
-        PT = jnp.swapaxes(P[:, :K], -1, -2)
+        PK = P[:, :K, None]  # (3, K, 1, n, n): broadcast over a group's forms
+        PT = jnp.swapaxes(PK, -1, -2)
         W, Wn = {}, {}
-        for name, W1f in W1.items():
-            terms = mm(mm(PT, W1f[:, None]), P[:, :K])  # (3, K, n, n)
-            W[name] = jnp.concatenate([jnp.zeros_like(terms[:, :1]), jnp.cumsum(terms, axis=1)], axis=1)
-            Wn[name] = W[name][:, K]
+        for g, W1g in W1.items():
+            terms = mm(mm(PT, W1g[:, None]), PK)  # (3, K, F, n, n)
+            W[g] = jnp.concatenate([jnp.zeros_like(terms[:, :1]), jnp.cumsum(terms, axis=1)], axis=1)
+            Wn[g] = W[g][:, K]
         return (P[:, K], Wn), (P, W)
 
     # a scan over the levels, not a Python loop: XLA:CPU compiles a loop whole (see
@@ -111,12 +129,12 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS) -> _Tables:
                 "from normal, or a non-finite parameter); check the scene's parameters.")
     P_all = eqx.error_if(Ps, ~jnp.all(jnp.isfinite(Ps[0])), overflow)
     # each form's check rides on its own table, so that a form the metric drops takes its check along
-    Ws = {name: eqx.error_if(Wf, ~jnp.all(jnp.isfinite(Wf[0])), overflow) for name, Wf in Ws.items()}
-    return _Tables(h=h, P=P_all, W=Ws, TP=TP, Q=Q)
+    Ws = {g: eqx.error_if(Wg, ~jnp.all(jnp.isfinite(Wg[0])), overflow) for g, Wg in Ws.items()}
+    return _Tables(h=h, P=P_all, W=Ws, TP=TP, Q=Q, groups=groups)
 
 
 def _quad(Wf, z):
-    """z^T W_f z for one form (n, n)."""
+    """z^T W_f z for forms (..., n, n): shape (...)."""
     return jnp.sum(Wf * (z[:, None] * z[None, :]), axis=(-1, -2))
 
 
@@ -137,10 +155,10 @@ def _digits(tb: _Tables, r, tau):
 
 def _entries(tb: _Tables, r, tau):
     """The table entries a segment of length tau (a value; no derivative flows here) in
-    regime r uses: (L P entries (n, n), L W entries {form: (n, n)}, whole steps, within reach)."""
+    regime r uses: (L P entries (n, n), L W entries {group: (F, n, n)}, whole steps, within reach)."""
     digits, n_steps, ok = _digits(tb, r, tau)
     Pe = [_take(tb.P, lvl, r, digits[lvl]) for lvl in range(len(digits))]
-    We = [{name: _take(Wf, lvl, r, digits[lvl]) for name, Wf in tb.W.items()} for lvl in range(len(digits))]
+    We = [{g: _take(Wg, lvl, r, digits[lvl]) for g, Wg in tb.W.items()} for lvl in range(len(digits))]
     return Pe, We, n_steps, ok  # lists over levels (a stack would be materialised under vmap)
 
 
@@ -170,35 +188,35 @@ def _loop_tangents(tb: _Tables, r, digits):
     loops: r (E,) the segments' regimes, digits (E, L) their lengths' digits."""
     L = tb.P.shape[0]
     index = (jnp.arange(L)[None, :], r[:, None], digits)  # each broadcast to (E, L)
-    return dict(P=_entry_tangents(tb.P, *index), W={name: _entry_tangents(Wf, *index) for name, Wf in tb.W.items()})
+    return dict(P=_entry_tangents(tb.P, *index), W={g: _entry_tangents(Wg, *index) for g, Wg in tb.W.items()})
 
 
 def _loop_entries(tb: _Tables, r, digits, d):
     """What one segment of the replay's loops reads of the tables: the values from the tables
     behind `stop_gradient`, the derivatives from the segment's slice `d` of `_loop_tangents`.
-    (P entries [L of (n, n)], W entries [L of {form: (n, n)}], TP[r], {form: Q[r]}.) The small
+    (P entries [L of (n, n)], W entries [L of {group: (F, n, n)}], TP[r], {group: Q[r]}.) The small
     per-regime tables TP and Q are read in the loop as they are: their tangents gathered outside
     took a lone value_and_grad in (d, zeta1, x20) from 2.7 to 3.1 ms and changed a sweep's by
     noise (*one-off*)."""
     sg = jax.lax.stop_gradient
     L = tb.P.shape[0]
     Pe = [_take(sg(tb.P), lvl, r, digits[lvl]) + d["P"][lvl] for lvl in range(L)]
-    We = [{name: _take(sg(Wf), lvl, r, digits[lvl]) + d["W"][name][lvl] for name, Wf in tb.W.items()}
+    We = [{g: _take(sg(Wg), lvl, r, digits[lvl]) + d["W"][g][lvl] for g, Wg in tb.W.items()}
           for lvl in range(L)]
-    return Pe, We, _take(tb.TP, r), {name: _take(Qf, r) for name, Qf in tb.Q.items()}
+    return Pe, We, _take(tb.TP, r), {g: _take(Qg, r) for g, Qg in tb.Q.items()}
 
 
 
 def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
-    """State after the segment from z, and its integrals {form: ()}, given its table entries
+    """State after the segment from z, and its integrals {group: (F,)}, given its table entries
     (and the regime's Taylor table and forms, `TPr` and `Qr`, read from `tb` if not given);
     tau carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
     TPr = _take(tb.TP, r) if TPr is None else TPr
-    Qr = {name: _take(Qf, r) for name, Qf in tb.Q.items()} if Qr is None else Qr
+    Qr = {g: _take(Qg, r) for g, Qg in tb.Q.items()} if Qr is None else Qr
     s = jnp.maximum(tau, 0.0) - n_steps * _take(tb.h, r)
-    ints = {name: jnp.zeros((), z.dtype) for name in tb.Q}
+    ints = {g: jnp.zeros((len(names),), z.dtype) for g, names in tb.groups.items()}
     for lvl in range(len(Pe)):
-        ints = {name: ints[name] + _quad(We[lvl][name], z) for name in ints}
+        ints = {g: ints[g] + _quad(We[lvl][g], z) for g in ints}
         z = mv(Pe[lvl], z)
     # remainder: z(t) = sum_j U_j t^j on [0, s], its integrals by 8-point Gauss-Legendre (exact
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
@@ -209,16 +227,16 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
         V.append(V[-1] * tn)
     V = jnp.stack(V, axis=-1)  # (8, 13) powers, by products (pow is a libm call per entry)
     Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
-    for name, Qf in Qr.items():
-        QZ = jnp.sum(Qf[None] * Zn[:, None, :], axis=-1)  # (8, n)
-        ints[name] = ints[name] + 0.5 * s * jnp.sum(_GL_W * jnp.sum(QZ * Zn, axis=-1))
+    for g, Qg in Qr.items():  # Qg (F, n, n)
+        QZ = jnp.sum(Qg[None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
+        ints[g] = ints[g] + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
     return _horner(U, s), ints
 
 
 def _segment(tb: _Tables, r, z, tau):
-    """State after a segment of length tau >= 0 in regime r from z, its integrals {form: ()}, and
+    """State after a segment of length tau >= 0 in regime r from z, its integrals {form name: ()}, and
     whether tau is within the tables' reach. Branch-free and loop-free, so that it batches
     under vmap without broadcasting the tables."""
     Pe, We, n_steps, ok = _entries(tb, r, tau)
     zs, ints = _apply(tb, r, z, tau, Pe, We, n_steps)
-    return zs, ints, ok
+    return zs, _unstack(tb, ints), ok
