@@ -58,9 +58,8 @@ class Exact(AbstractRoute):
     - `stack_forms`: integrate the six quadratic forms (x1^2, tip^2, energy, the two
       dissipation rates, external power) as one stacked array (default False: each its own,
       so that a jitted metric computes only the ones it reads). `simulate` sets it where it is
-      called outside jit, which returns every output: the stacked program compiles once where
-      the separate ones compile six times (scene 1's trajectory, XLA's compile 6.2 -> 3.6 s
-      with the test suite's settings, *one-off*).
+      called outside jit, which returns every output: the stacked tables and integrals compile
+      once where the separate ones compile six times (performance page, item 10).
     """
 
     n_grid: int = eqx.field(static=True, default=32)
