@@ -1,8 +1,8 @@
 """What the test suite compiles: totals by jitted function and by module, and the share that
 compiles a program the same process had compiled before (issue 16, item 7).
 
-    JAXDAMPER_COMPILE_LOG=/tmp/compiles python -m pytest      # the README's test command, logged
-    python experiments/suite_compiles.py /tmp/compiles [--out experiments/results]
+    JAXDAMPER_COMPILE_LOG=build/compile-log python -m pytest   # the README's test command, logged
+    python experiments/suite_compiles.py build/compile-log [--out experiments/results]
                                                        # suite_compiles.{json,png}
 
 The logs come from `tests/_compile_log.py` (one file per pytest-xdist worker): every XLA

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import pytest
 from jax._src import compiler
-from jax._src.interpreters import pxla
 
 _MASK = re.compile(r"\b\d{6,}\b|0x[0-9a-f]+")
 
@@ -49,8 +48,7 @@ class CompileLog:
             })
             return out
 
-        compiler.compile_or_get_cached = logged
-        pxla.compiler.compile_or_get_cached = logged  # the reference jit's lowering calls through
+        compiler.compile_or_get_cached = logged  # pxla calls it as an attribute of this module
 
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(self, item, nextitem):
