@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import json
+import statistics
 from pathlib import Path
 
 from _common import parser, pyplot, save_figure, save_json
@@ -29,14 +30,13 @@ def summarise(folder):
         rows += [dict(r, worker=worker) for r in json.loads(path.read_text())]
     if not rows:
         raise SystemExit(f"no compiles_*.json in {folder}: run the suite with JAXDAMPER_COMPILE_LOG={folder}")
-    by_name, by_module = collections.defaultdict(lambda: [0, 0.0]), collections.defaultdict(lambda: [0, 0.0])
+    by_name, by_module = collections.defaultdict(list), collections.defaultdict(list)
     repeat_in, repeat_across = 0.0, 0.0
     seen, seen_in = set(), set()
     for r in rows:
         module = (r["test"] or "(outside a test)").split("::")[0].rsplit("/", 1)[-1]
-        for table, key in ((by_name, r["name"]), (by_module, module)):
-            table[key][0] += 1
-            table[key][1] += r["seconds"]
+        by_name[r["name"]].append(r["seconds"])
+        by_module[module].append(r["seconds"])
         key, key_in = (r["worker"], r["fingerprint"]), (r["worker"], module, r["fingerprint"])
         if key_in in seen_in:
             repeat_in += r["seconds"]
@@ -46,8 +46,8 @@ def summarise(folder):
         seen_in.add(key_in)
 
     def table(t):
-        return [{"name": k, "compiles": n, "seconds": round(s, 2)} for k, (n, s) in
-                sorted(t.items(), key=lambda kv: -kv[1][1])]
+        return [{"name": k, "compiles": len(v), "seconds": round(sum(v), 2), "median_s": round(statistics.median(v), 2)}
+                for k, v in sorted(t.items(), key=lambda kv: -sum(kv[1]))]
 
     total = sum(r["seconds"] for r in rows)
     return {
