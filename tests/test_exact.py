@@ -295,8 +295,8 @@ def test_stacked_forms_give_the_separate_forms_trajectory(ref5, monkeypatch):
     assert not route.stack_forms
     separate = eqx.filter_jit(lambda s, ts: route.run(s, ts))(ref5, ts)
     seen = []
-    replay = _route.replay
-    monkeypatch.setattr(_route, "replay", lambda *a, **k: seen.append(k["stacked"]) or replay(*a, **k))
+    tables = _route.tables
+    monkeypatch.setattr(_route, "tables", lambda *a, **k: seen.append(k["stacked"]) or tables(*a, **k))
     stacked = jd.simulate(ref5, route, ts=ts)
     assert seen == [True]  # simulate, called outside jit, asked for the stacked forms
     for a, b in zip(jax.tree_util.tree_leaves(separate), jax.tree_util.tree_leaves(stacked)):

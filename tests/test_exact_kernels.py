@@ -18,7 +18,7 @@ from jaxdamper._model import FREE, RIGHT, linear_model
 from jaxdamper._routes.exact._kernels import (
     _hermite_coeffs,
     _hermite_min,
-    _horner,
+    _taylor_eval,
     _newton_bracket,
     _poly3,
     _powers,
@@ -59,7 +59,7 @@ def test_take_and_put_match_numpy_indexing():
 
 
 def test_poly3_gives_values_and_three_derivatives():
-    """`_poly3` (Horner) against numpy's polynomial derivatives, for a batch of degree-12
+    """`_poly3` (a contraction with the monomials) against numpy's polynomial derivatives, for a batch of degree-12
     polynomials at points inside [0, 1]: agreement to round-off of the sums (|coefficients| ~ 1,
     so 1e-13 absolute is ~500 eps)."""
     C = RNG.normal(size=(2, 3, 13))
@@ -132,7 +132,7 @@ def test_powers_match_repeated_products(K):
 
 
 def test_taylor_polynomial_is_the_exponential_over_a_grid_interval():
-    """The search's state within a grid interval, `_horner(TP z, s)` with TP = [A^j/j!]_{j<=12},
+    """The search's state within a grid interval, `_taylor_eval(TP z, s)` with TP = [A^j/j!]_{j<=12},
     against scipy's expm: at |A| s up to 2 pi/32 (one grid step) the series' remainder is
     (2 pi/32)^13/13! ~ 1e-19, so the two agree to round-off (1e-15 relative)."""
     A = RNG.normal(size=(4, 4))
@@ -140,7 +140,7 @@ def test_taylor_polynomial_is_the_exponential_over_a_grid_interval():
     z = RNG.normal(size=4)
     TP = _taylor_table(jnp.asarray(A))
     for s in (0.0, 0.05, 2 * math.pi / 32):
-        got = np.asarray(_horner(TP @ z, s))
+        got = np.asarray(_taylor_eval(TP @ z, s))
         want = scipy.linalg.expm(A * s) @ z
         assert np.max(np.abs(got - want)) < 1e-15 * np.max(np.abs(want)) + 1e-16
 

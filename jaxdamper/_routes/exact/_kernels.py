@@ -5,9 +5,12 @@ batching helpers that keep a vmapped `lax.cond` a branch. Each is unit-tested on
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..._linalg import mm
 
@@ -62,20 +65,36 @@ def _hermite_coeffs(a, b, da, db, h):
 
 
 
-def _poly3(C, s):
-    """Values and first three derivatives at s of polynomials with coefficients C (..., m+1),
-    lowest degree first (Horner)."""
+def _monomials(s, m):
+    """[1, s, ..., s^m] (last axis), by doubling: s^(j + 2^i) = s^j s^(2^i), so each power is
+    a product of at most log2(m) + 1 roundings (a few ulp), in log2(m) vector products."""
+    p = jnp.stack([jnp.ones_like(s), s], axis=-1)
+    while p.shape[-1] < m + 1:
+        p = jnp.concatenate([p, (p[..., -1:] * s) * p], axis=-1)
+    return p[..., : m + 1]
+
+
+def _derivative_rows(C, orders):
+    """(..., orders, m+1): row j holds the coefficients of the j-th derivative of the
+    polynomials C (..., m+1), lowest degree first, (k+j)!/k! C_{k+j} (zero-padded)."""
     m = C.shape[-1] - 1
-    p = C[..., m]
-    dp = jnp.zeros_like(p)
-    ddp = jnp.zeros_like(p)
-    d3p = jnp.zeros_like(p)
-    for k in range(m - 1, -1, -1):
-        d3p = d3p * s + 3 * ddp
-        ddp = ddp * s + 2 * dp
-        dp = dp * s + p
-        p = p * s + C[..., k]
-    return p, dp, ddp, d3p
+    rows = []
+    for j in range(orders):
+        w = np.array([math.perm(k + j, j) for k in range(m + 1 - j)], dtype=np.float64)
+        rows.append(jnp.pad(C[..., j:] * w, [(0, 0)] * (C.ndim - 1) + [(0, j)]))
+    return jnp.stack(rows, axis=-2)
+
+
+def _poly3(C, s):
+    """Values and first three derivatives at a scalar s of polynomials with coefficients C
+    (..., m+1), lowest degree first: the derivatives' coefficient rows (`_derivative_rows`,
+    which a loop over s with C fixed, as in Newton's method, computes once) contracted with the
+    monomials of s. The same accuracy as Horner's rule (each errs by a few ulp of
+    sum_k |C_k| k^j s^(k-j)), in a dozen operations where an unrolled Horner for four outputs
+    took about 200, which the search's guard evaluations repeat four times over (performance
+    page, item 11)."""
+    out = jnp.sum(_derivative_rows(C, 4) * _monomials(s, C.shape[-1] - 1)[..., None, :], axis=-1)  # (..., 4)
+    return out[..., 0], out[..., 1], out[..., 2], out[..., 3]
 
 
 def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
@@ -134,12 +153,10 @@ def _powers(M, K):
     return X[..., : K + 1, :, :]
 
 
-def _horner(U, s):
-    """sum_j U_j s^j for Taylor rows U (13, n): the state a time s after the one U came from."""
-    z = U[-1]
-    for j in range(_TAYLOR_ORDER - 1, -1, -1):
-        z = z * s + U[j]
-    return z
+def _taylor_eval(U, s):
+    """sum_j U_j s^j for Taylor rows U (13, n): the state a time s after the one U came from
+    (a contraction with the monomials, `_monomials`; a few ulp of sum_j |U_j| s^j, like Horner's rule)."""
+    return jnp.sum(_monomials(s, U.shape[0] - 1)[:, None] * U, axis=0)
 
 
 def _no_tangents(tree):

@@ -170,17 +170,21 @@ def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switc
     return jax.lax.cond(_any_member(ev.valid[0]), run, skip, carry)
 
 
-def replay(model: LinearModel, scene, ts, t1, found: Found, *, levels: int, throw: bool, result,
-           stacked: bool = False):
+def tables(model: LinearModel, scene, *, levels: int, stacked: bool = False) -> _Tables:
+    """The replay's tables for `model` (`_tables._replay_tables` at the replay's step), with
+    `levels` levels; `stacked`: the integrals' forms as one group."""
+    return _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), levels, stacked)
+
+
+def replay(model: LinearModel, ts, t1, found: Found, tb: _Tables, *, throw: bool, result):
     """The trajectory at the save times `ts`, its impacts and its integrals from the search's
-    events `found`, with `levels` table levels. `t1` and `result` carry the statuses recorded so
-    far (`_results.record`); the replay adds the tables' reach and its consistency with the
-    search. `stacked`: the integrals' forms as one group (`_tables`). Returns `(trajectory, result)`."""
+    events `found`, through the tables `tb` (`tables`). `t1` and `result` carry the statuses
+    recorded so far (`_results.record`); the replay adds the tables' reach and its consistency
+    with the search. Returns `(trajectory, result)`."""
     r0, T, Gd, Pc, Zs, n_ev = found.r0, found.T, found.Gd, found.Pc, found.Zs, found.n_events
     E = T.shape[0]  # a multiple of _CHUNK; entries past max_events stay empty
     valid = jnp.arange(E) < n_ev
-    L = levels
-    tb = _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), L, stacked)
+    L = tb.P.shape[0]
 
     # the regime before each event and each segment's length, from the search (which fixed
     # the times)

@@ -18,7 +18,7 @@ from ..._model.base import unsupported
 from ..._results import RESULTS, record
 from ..base import AbstractRoute
 from ._kernels import _no_tangents
-from ._replay import replay
+from ._replay import replay, tables
 from ._search import _DEFAULT_EVENTS, Found, _buffer_size, _grid_steps, search
 from ._tables import _LEVELS, _MAX_LEVELS, _MIN_LEVELS, _K_REPLAY, _N_GRID_REPLAY
 
@@ -116,6 +116,7 @@ class Exact(AbstractRoute):
         model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
         t1 = scene.t1
         E = _buffer_size(self.events)
+        tb = tables(model, scene, levels=self.table_levels, stacked=self.stack_forms)
         if self.linear and not isinstance(scene.damper.contact, KelvinVoigt):
             raise ValueError("Exact(linear=True) needs d = 0 and the unclamped KelvinVoigt law.")
         if self.linear:
@@ -129,9 +130,15 @@ class Exact(AbstractRoute):
             # the search is traced without tangents: stopping the gradient at its inputs, not
             # only at its outputs, spares jax.grad a linearisation (and jacfwd a tangent-carrying
             # while loop) of an event search whose derivatives are all discarded
-            model_s, scene_s, t1_s = _no_tangents((model, scene, t1))
+            # at the default grid the search's propagators e^{A k dt} (k <= block) and Taylor
+            # tables are the replay tables' first level and Taylor tables, the same
+            # computation: read from there, they are traced and compiled once
+            grid = None
+            if self.n_grid == _N_GRID_REPLAY and self.block <= _K_REPLAY:
+                grid = (tb.P[0, :, : self.block + 1], tb.TP)
+            model_s, scene_s, t1_s, grid_s = _no_tangents((model, scene, t1, grid))
             found = search(model_s, scene_s, t1_s, n_grid=self.n_grid, block=self.block, events=self.events,
-                           graze_margin=self.graze_margin)
+                           graze_margin=self.graze_margin, grid=grid_s)
         result = RESULTS.successful
         t1, result = record(
             self.throw, t1, result, found.overflow, RESULTS.max_events_reached,
@@ -146,8 +153,7 @@ class Exact(AbstractRoute):
                 "The initial state penetrates a wall (|x2 - x1| > d/2), which the rigid-wall "
                 "restitution rule cannot start from.",
             )
-        traj, result = replay(model, scene, ts, t1, found, levels=self.table_levels, throw=self.throw, result=result,
-                              stacked=self.stack_forms)
+        traj, result = replay(model, ts, t1, found, tb, throw=self.throw, result=result)
         return self.finish(traj, result)
 
 

@@ -35,7 +35,7 @@ from ..._model import LinearModel, initial_regime
 from ._kernels import (
     _hermite_coeffs,
     _hermite_min,
-    _horner,
+    _taylor_eval,
     _newton_bracket,
     _poly3,
     _powers,
@@ -334,7 +334,7 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     s_ev = jnp.where(hit, root, 0.0)
 
     def taylor(z_a, s):
-        return _horner(mv(_take(consts.TP, r), z_a), s)
+        return _taylor_eval(mv(_take(consts.TP, r), z_a), s)
 
     if batched:
         zm = taylor(iv.z, s_ev)
@@ -368,18 +368,24 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     )
 
 
-def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float) -> Found:
+def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float,
+           grid=None) -> Found:
     """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
-    `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments."""
+    `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments. `grid`:
+    the grid propagators (3, block+1, n, n) and Taylor tables (3, 13, n, n) where the caller
+    has them (the replay's tables hold both when n_grid is theirs: `Exact.run`), else None."""
     E = _buffer_size(events)
     dts = _grid_steps(model, scene, n_grid)
-    P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), block)  # (3, K+1, n, n)
     # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
     # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
     # interval the state and every guard are polynomials in the time s since a grid state,
     # each a single contraction with that state (no chains of small products in the loop)
     # (one piece per guard where the two coincide: the unclamped laws, `LinearModel.clamped`)
-    TP = jax.vmap(_taylor_table)(model.A)  # (3, 13, n, n)
+    if grid is None:
+        P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), block)  # (3, K+1, n, n)
+        TP = jax.vmap(_taylor_table)(model.A)  # (3, 13, n, n)
+    else:
+        P, TP = grid
     pieces = model.pieces if model.clamped else model.pieces[:, :, :1]
     GC = jnp.sum(pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, P, 13, n)
     GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..._linalg import expm, mm, mv
 from ..._model import V2, LinearModel
-from ._kernels import _TAYLOR_ORDER, _horner, _powers, _take, _taylor_table
+from ._kernels import _TAYLOR_ORDER, _taylor_eval, _powers, _take, _taylor_table
 
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
 # the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
@@ -230,7 +230,7 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
     for g, Qg in Qr.items():  # Qg (F, n, n)
         QZ = jnp.sum(Qg[None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
         ints[g] = ints[g] + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
-    return _horner(U, s), ints
+    return _taylor_eval(U, s), ints
 
 
 def _segment(tb: _Tables, r, z, tau):
