@@ -269,3 +269,22 @@ def test_guards_take_one_piece_where_the_two_coincide():
     for s, value, piece in ((0.1, 0.7, 1), (0.9, 1.9, 0)):
         got = _guard_at(1.0, s, jnp.asarray(C2))
         assert abs(float(got[0]) - value) < 1e-15 and int(got[4]) == piece
+
+
+def test_search_reads_the_replay_tables_as_its_own_grid():
+    """At the default grid (n_grid = 32, the replay's step) `Exact.run` hands the search the
+    replay tables' first level and Taylor tables instead of its own propagators: the same
+    computation (`expm` at `_STEP_SQUARINGS` of the same steps, `_powers`, `_taylor_table`),
+    so the switches it finds are bit for bit the ones it finds computing them itself (scene 1
+    over 5 periods, 21 contacts)."""
+    from jaxdamper._routes.exact._search import search
+
+    scene = jd.io.reference_scene(t1=5.0)
+    model = linear_model(scene)
+    tb = _replay_tables(model, _grid_steps(model, scene, 32), levels=4)
+    kw = dict(n_grid=32, block=8, events=64, graze_margin=1e-2)
+    own = search(model, scene, scene.t1, **kw)
+    shared = search(model, scene, scene.t1, grid=(tb.P[0, :, :9], tb.TP), **kw)
+    assert int(own.n_events) == 42 and not bool(own.overflow)
+    for a, b in zip(own, shared):
+        np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
