@@ -18,12 +18,12 @@ from jaxdamper._model import FREE, RIGHT, linear_model
 from jaxdamper._routes.exact._kernels import (
     _hermite_coeffs,
     _hermite_min,
-    _taylor_eval,
     _newton_bracket,
     _poly3,
     _powers,
     _put,
     _take,
+    _taylor_eval,
     _taylor_table,
 )
 from jaxdamper._routes.exact._search import (

@@ -35,12 +35,12 @@ from ..._model import LinearModel, initial_regime
 from ._kernels import (
     _hermite_coeffs,
     _hermite_min,
-    _taylor_eval,
     _newton_bracket,
     _poly3,
     _powers,
     _put,
     _take,
+    _taylor_eval,
     _taylor_table,
 )
 from ._tables import _STEP_SQUARINGS

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..._linalg import expm, mm, mv
 from ..._model import V2, LinearModel
-from ._kernels import _TAYLOR_ORDER, _taylor_eval, _powers, _take, _taylor_table
+from ._kernels import _TAYLOR_ORDER, _powers, _take, _taylor_eval, _taylor_table
 
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
 # the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
