@@ -18,6 +18,7 @@ from jaxdamper._model import FREE, RIGHT, linear_model
 from jaxdamper._routes.exact._kernels import (
     _hermite_coeffs,
     _hermite_min,
+    _monomials,
     _newton_bracket,
     _poly3,
     _powers,
@@ -56,6 +57,18 @@ def test_take_and_put_match_numpy_indexing():
     assert np.array_equal(jax.jit(_put)(x, 1, v), want)
     idx = jnp.asarray([2, 0, 1])
     assert np.array_equal(jax.vmap(lambda i: _take(x, i, 3))(idx), x[np.asarray(idx), 3])
+
+
+@pytest.mark.parametrize("shape", [(), (8,), (2, 3)])
+def test_monomials_are_the_powers_for_any_shape(shape):
+    """`_monomials(s, 12)` is [1, s, ..., s^12] along a new last axis, for a scalar s and for
+    arrays (the replay's Gauss-Legendre nodes are (8,)): each power is at most log2(12) + 1 = 5
+    roundings away from numpy's, so 8 eps relative (ulps of s^k for |s| < 2)."""
+    s = RNG.uniform(-2.0, 2.0, size=shape)
+    got = np.asarray(_monomials(jnp.asarray(s), 12))
+    want = np.asarray(s)[..., None] ** np.arange(13)
+    assert got.shape == shape + (13,)
+    assert np.all(np.abs(got - want) <= 8 * np.finfo(float).eps * np.abs(want))
 
 
 def test_poly3_gives_values_and_three_derivatives():

@@ -66,11 +66,13 @@ def _hermite_coeffs(a, b, da, db, h):
 
 
 def _monomials(s, m):
-    """[1, s, ..., s^m] (last axis), by doubling: s^(j + 2^i) = s^j s^(2^i), so each power is
-    a product of at most log2(m) + 1 roundings (a few ulp), in log2(m) vector products."""
+    """[1, s, ..., s^m] along a new last axis (s of any shape), by doubling: s^(j + 2^i) = s^j
+    s^(2^i), so each power is a product of at most log2(m) + 1 roundings (a few ulp), in
+    log2(m) vector products."""
+    s = jnp.asarray(s)
     p = jnp.stack([jnp.ones_like(s), s], axis=-1)
     while p.shape[-1] < m + 1:
-        p = jnp.concatenate([p, (p[..., -1:] * s) * p], axis=-1)
+        p = jnp.concatenate([p, (p[..., -1:] * s[..., None]) * p], axis=-1)
     return p[..., : m + 1]
 
 

@@ -116,9 +116,9 @@ class Exact(AbstractRoute):
         model = linear_model(scene)  # raises NotImplementedError for scenes it cannot handle
         t1 = scene.t1
         E = _buffer_size(self.events)
-        tb = tables(model, scene, levels=self.table_levels, stacked=self.stack_forms)
         if self.linear and not isinstance(scene.damper.contact, KelvinVoigt):
             raise ValueError("Exact(linear=True) needs d = 0 and the unclamped KelvinVoigt law.")
+        tb = tables(model, scene, levels=self.table_levels, stacked=self.stack_forms)
         if self.linear:
             t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
             # d = 0 with the unclamped law: both contact regimes are the same linear system

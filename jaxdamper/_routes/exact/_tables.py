@@ -24,7 +24,7 @@ import numpy as np
 
 from ..._linalg import expm, mm, mv
 from ..._model import V2, LinearModel
-from ._kernels import _TAYLOR_ORDER, _powers, _take, _taylor_eval, _taylor_table
+from ._kernels import _TAYLOR_ORDER, _monomials, _powers, _take, _taylor_eval, _taylor_table
 
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
 # the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
@@ -222,10 +222,7 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
     U = mv(TPr, z)  # (13, n)
     tn = 0.5 * s * (1.0 + _GL_X)  # (8,)
-    V = [jnp.ones_like(tn)]
-    for _ in range(_TAYLOR_ORDER):
-        V.append(V[-1] * tn)
-    V = jnp.stack(V, axis=-1)  # (8, 13) powers, by products (pow is a libm call per entry)
+    V = _monomials(tn, _TAYLOR_ORDER)  # (8, 13) powers, by doubling (pow is a libm call per entry)
     Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
     for g, Qg in Qr.items():  # Qg (F, n, n)
         QZ = jnp.sum(Qg[None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
