@@ -27,6 +27,7 @@ import optax
 from ._contact import unclamped
 from ._metrics import OBJECTIVES as _TRAJECTORY_OBJECTIVES
 from ._metrics import _e0
+from ._routes.exact import Exact, forms_read
 from ._scene import Harmonic, InitialState, Scene
 from ._simulate import simulate
 
@@ -135,6 +136,7 @@ def objective_fn(scene, objective="rms", route=None, *, throw=None):
             "and jd.minimise_peak(scene, params, band) to minimise it."
         )
     metric = OBJECTIVES[objective] if isinstance(objective, str) else objective
+    route = _for_metric(scene, route, metric)
 
     def f(params):
         return metric(simulate(set_params(scene, params), route, n_save=2, throw=throw))
@@ -145,6 +147,18 @@ def objective_fn(scene, objective="rms", route=None, *, throw=None):
 
     f.with_status = with_status  # (value, Trajectory.result), never raising: what jd.sweep(throw=False) uses
     return f
+
+
+def _for_metric(scene, route, metric):
+    """The exact route (given, or the default for the scene) integrating only the quadratic
+    forms `metric` reads (`Exact.forms`, `forms_read`): the rms objective traces the replay's
+    x1^2 integral alone, where dead-code elimination would drop the other five only after
+    tracing them (performance page, item 12). Another route, or forms already set: `route`."""
+    exact = route if route is not None else (Exact() if Exact().supports(scene) is None else None)
+    if not isinstance(exact, Exact) or exact.forms is not None:
+        return route
+    forms = forms_read(metric)
+    return route if forms is None else dataclasses.replace(exact, forms=forms)
 
 
 def sensitivity(scene, wrt, metric="rms", route=None):

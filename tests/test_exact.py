@@ -306,3 +306,36 @@ def test_stacked_forms_give_the_separate_forms_trajectory(ref5, monkeypatch):
         else:
             np.testing.assert_array_equal(b, a)
     assert float(separate.int_energy) > 0 and int(separate.n_events) > 0
+
+
+def test_objectives_integrate_only_the_forms_their_metric_reads(ref5, monkeypatch):
+    """`forms_read` tells which of the replay's quadratic forms a metric reads (a walk over its
+    jaxpr on a stand-in trajectory; None where it does not trace there), `objective_fn` asks
+    the exact route for those alone (`Exact.forms`), and the fields of a form left out are NaN,
+    never a silent zero. The form kept is the same computation: int_x1_sq and the states agree
+    with the full route's to 1e-14 relative (round-off of sums fused differently; measured
+    bitwise)."""
+    from jaxdamper._routes.exact import _route, forms_read
+
+    assert forms_read(jd.rms) == ("x1sq",) and forms_read(jd.rms_tip) == ("tipsq",)
+    assert forms_read(jd.energy_integral) == ("energy",) and forms_read(jd.final_energy) == ()
+    assert forms_read(lambda t: t.energy.residual()[-1]) == ("d_struct", "d_contact", "w_ext")
+    assert forms_read(lambda t: t.int_x1_sq + 0.0 * t.int_energy_ts[0]) == ("x1sq", "energy")
+    assert forms_read(lambda t: float(t.x1[0])) is None  # needs concrete values: every form
+    seen = []
+    tables = _route.tables
+    monkeypatch.setattr(_route, "tables", lambda *a, **k: seen.append(k["forms"]) or tables(*a, **k))
+    p = jd.get_params(ref5, ["zeta1", "d"])
+    for objective in ("rms", "final-energy"):
+        jax.make_jaxpr(jd.objective_fn(ref5, objective))(p)  # (a trace: nothing compiled)
+    assert seen == [("x1sq",), ()]
+    monkeypatch.setattr(_route, "tables", tables)
+    ts = jnp.linspace(0.0, 1.0, 7) * ref5.t1  # the stacked-forms test's, whose full program is compiled
+    full = jd.simulate(ref5, jd.Exact(max_events=256), ts=ts)
+    only = jd.simulate(ref5, jd.Exact(max_events=256, forms=("x1sq",)), ts=ts)
+    np.testing.assert_allclose(float(only.int_x1_sq), float(full.int_x1_sq), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(only.x1), np.asarray(full.x1), rtol=1e-14, atol=1e-300)
+    for left_out in (only.int_energy, only.int_tip_sq, only.energy.dissipated_contact, only.energy.external_work):
+        assert np.all(np.isnan(np.asarray(left_out)))
+    with pytest.raises(ValueError, match=r"`forms` must be None \(all\) or a tuple of names among"):
+        jd.Exact(forms=("x1sq", "power"))

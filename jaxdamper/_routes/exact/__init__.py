@@ -5,7 +5,8 @@ state after any time $s$ is $e^{A_r s} z$ with no step-size error. The route run
 each its own module, downhill from the interface:
 
 - `_route`: `Exact`, its arguments and checks, `prepare` (outside jit) and `run`: the search,
-  the statuses it records, then the replay. `levels_for` sizes the replay's tables.
+  the statuses it records, then the replay. `levels_for` sizes the replay's tables;
+  `forms_read` tells which of its integrals a metric reads.
 - `_search`: the first pass (not differentiated). A flat loop over look-ahead blocks of grid
   states that finds every switch (sign changes and grazing minima of the guards, refined by
   safeguarded Newton on Taylor polynomials), with its own batching rule under vmap. It returns
@@ -30,6 +31,8 @@ why the tables are built by a `lax.scan` over their levels.
 """
 
 from ._replay import impacts_from_events as impacts_from_events
+from ._route import FORMS as FORMS
 from ._route import Exact as Exact
+from ._route import forms_read as forms_read
 from ._route import is_linear as is_linear
 from ._route import levels_for as levels_for

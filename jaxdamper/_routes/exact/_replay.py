@@ -34,6 +34,7 @@ from ..._trajectory import EnergyAccount, Impacts, Trajectory
 from ._kernels import _any_member, _take
 from ._search import _CHUNK, Found, _grid_steps
 from ._tables import (
+    _FORMS,
     _K_REPLAY,
     _MAX_LEVELS,
     _N_GRID_REPLAY,
@@ -170,10 +171,10 @@ def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switc
     return jax.lax.cond(_any_member(ev.valid[0]), run, skip, carry)
 
 
-def tables(model: LinearModel, scene, *, levels: int, stacked: bool = False) -> _Tables:
+def tables(model: LinearModel, scene, *, levels: int, stacked: bool = False, forms=_FORMS) -> _Tables:
     """The replay's tables for `model` (`_tables._replay_tables` at the replay's step), with
-    `levels` levels; `stacked`: the integrals' forms as one group."""
-    return _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), levels, stacked)
+    `levels` levels; `stacked`: the integrals' forms as one group; `forms`: the forms integrated."""
+    return _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), levels, stacked, forms)
 
 
 def replay(model: LinearModel, ts, t1, found: Found, tb: _Tables, *, throw: bool, result):
@@ -239,6 +240,11 @@ def replay(model: LinearModel, ts, t1, found: Found, tb: _Tables, *, throw: bool
         return z, ints, ok
 
     zs, part, reach_ts = jax.vmap(at)(ts, j)
+    # the forms the tables leave out (`Exact(forms=...)`) come back NaN: not computed
+    for name in _FORMS:
+        if name not in quad:
+            quad[name] = jnp.full((E + 1,), jnp.nan)
+            part[name] = jnp.full(ts.shape, jnp.nan)
     t1, result = record(
         throw, t1, result, ~(last_reach & jnp.all(reach_ts) & jnp.all(sw.reach)), RESULTS.replay_reach,
         f"Exact route: a segment without switches is longer than the replay's tables reach "

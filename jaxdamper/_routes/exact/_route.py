@@ -16,11 +16,14 @@ from ..._contact import KelvinVoigt
 from ..._model import FREE, RIGHT, linear_model
 from ..._model.base import unsupported
 from ..._results import RESULTS, record
+from ..._trajectory import EnergyAccount, Impacts, Trajectory
 from ..base import AbstractRoute
 from ._kernels import _no_tangents
 from ._replay import replay, tables
 from ._search import _DEFAULT_EVENTS, Found, _buffer_size, _grid_steps, search
-from ._tables import _LEVELS, _MAX_LEVELS, _MIN_LEVELS, _K_REPLAY, _N_GRID_REPLAY
+from ._tables import _FORMS, _LEVELS, _MAX_LEVELS, _MIN_LEVELS, _K_REPLAY, _N_GRID_REPLAY
+
+FORMS = _FORMS  # the quadratic forms the replay can integrate (`Exact(forms=...)`)
 
 class Exact(AbstractRoute):
     """Exact propagation of piecewise-linear scenes by matrix exponentials.
@@ -60,6 +63,13 @@ class Exact(AbstractRoute):
       so that a jitted metric computes only the ones it reads). `simulate` sets it where it is
       called outside jit, which returns every output: the stacked tables and integrals compile
       once where the separate ones compile six times (performance page, item 10).
+    - `forms`: the names of the quadratic forms to integrate, a subset of `FORMS` (None, the
+      default: all six). The `Trajectory` fields of a form left out are NaN (`int_x1_sq`
+      needs "x1sq", `int_tip_sq` "tipsq", `int_energy` and `int_energy_ts` "energy",
+      `energy.dissipated_structure` "d_struct", `energy.dissipated_contact` "d_contact",
+      `energy.external_work` "w_ext"). `objective_fn` sets it to the forms its metric reads:
+      a form left out is not traced at all, where jit's dead-code elimination drops it only
+      after tracing (performance page, item 12).
     """
 
     n_grid: int = eqx.field(static=True, default=32)
@@ -70,6 +80,7 @@ class Exact(AbstractRoute):
     throw: bool = eqx.field(static=True, default=True)
     levels: int | None = eqx.field(static=True, default=None)
     stack_forms: bool = eqx.field(static=True, default=False)
+    forms: tuple[str, ...] | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.n_grid < 8:
@@ -84,6 +95,9 @@ class Exact(AbstractRoute):
                                         or not 1 <= self.levels <= _MAX_LEVELS):
             raise ValueError(f"Argument `levels` must be None (sized by prepare) or an integer in [1, {_MAX_LEVELS}], "
                              f"but is {self.levels!r}.")
+        if self.forms is not None and (not isinstance(self.forms, tuple) or not set(self.forms) <= set(_FORMS)):
+            raise ValueError(f"Argument `forms` must be None (all) or a tuple of names among {_FORMS}, but is "
+                             f"{self.forms!r}.")
 
     @property
     def events(self) -> int:
@@ -118,7 +132,8 @@ class Exact(AbstractRoute):
         E = _buffer_size(self.events)
         if self.linear and not isinstance(scene.damper.contact, KelvinVoigt):
             raise ValueError("Exact(linear=True) needs d = 0 and the unclamped KelvinVoigt law.")
-        tb = tables(model, scene, levels=self.table_levels, stacked=self.stack_forms)
+        tb = tables(model, scene, levels=self.table_levels, stacked=self.stack_forms,
+                    forms=_FORMS if self.forms is None else self.forms)
         if self.linear:
             t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
             # d = 0 with the unclamped law: both contact regimes are the same linear system
@@ -164,17 +179,52 @@ def _min_step(scene):
 _min_step_jit = eqx.filter_jit(_min_step)
 
 
+def _needed_inputs(jaxpr) -> list[bool]:
+    """Which of `jaxpr`'s inputs its outputs (or an effect, such as a runtime check) depend on:
+    a backward walk that marks every input of an equation with a marked output, so a value
+    selected away by `where` still counts as read (the answer errs towards True)."""
+    need = {v for v in jaxpr.outvars if not isinstance(v, Literal)}
+    for eqn in reversed(jaxpr.eqns):
+        if eqn.effects or any(not isinstance(v, Literal) and v in need for v in eqn.outvars):
+            need.update(v for v in eqn.invars if not isinstance(v, Literal))
+    return [v in need for v in jaxpr.invars]
+
+
 def _reads_any(fn, treedef, leaves, which) -> bool:
     """Whether `fn(tree)` (tree = `treedef` of `leaves`) reads any of the leaves flagged in
-    `which`: a walk over `fn`'s jaxpr that marks every equation with a marked input (so a
-    value selected away by `where` still counts as read: the answer errs towards True)."""
+    `which` (`_needed_inputs` of its jaxpr)."""
     closed = jax.make_jaxpr(lambda *xs: fn(jax.tree_util.tree_unflatten(treedef, xs)))(*leaves)
-    jaxpr = closed.jaxpr
-    marked = {v for v, w in zip(jaxpr.invars, which) if w}
-    for eqn in jaxpr.eqns:
-        if any(not isinstance(v, Literal) and v in marked for v in eqn.invars):
-            marked.update(eqn.outvars)
-    return any(not isinstance(v, Literal) and v in marked for v in jaxpr.outvars)
+    return any(n and w for n, w in zip(_needed_inputs(closed.jaxpr), which))
+
+
+def _form_fields(traj):
+    """The fields of a `Trajectory` that each quadratic form of the replay gives."""
+    return {"x1sq": [traj.int_x1_sq], "tipsq": [traj.int_tip_sq], "energy": [traj.int_energy, traj.int_energy_ts],
+            "d_struct": [traj.energy.dissipated_structure], "d_contact": [traj.energy.dissipated_contact],
+            "w_ext": [traj.energy.external_work]}
+
+
+def forms_read(metric) -> tuple[str, ...] | None:
+    """The quadratic forms (names in `FORMS`) whose `Trajectory` fields `metric` (a function of
+    a trajectory to an array) reads: its jaxpr on a stand-in trajectory (two save times, eight
+    impact slots, every leaf an input), walked by `_needed_inputs`. None where the metric does
+    not trace on the stand-in (then every form is integrated)."""
+    two, eight = (lambda: jnp.ones(2)), (lambda: jnp.ones(8))
+    traj = Trajectory(
+        ts=two(), x1=two(), v1=two(), x2=two(), v2=two(),
+        impacts=Impacts(t_start=eight(), t_end=eight(), wall=jnp.ones(8, jnp.int64), v_rel_before=eight(),
+                        v_rel_after=eight(), valid=jnp.ones(8, bool)),
+        energy=EnergyAccount(*(two() for _ in range(6))),
+        int_x1_sq=jnp.ones(()), int_energy=jnp.ones(()), t1=jnp.ones(()), n_events=jnp.ones((), jnp.int64),
+        int_energy_ts=two(), x_tip=two(), int_tip_sq=jnp.ones(()),
+    )
+    leaves, treedef = jax.tree_util.tree_flatten(traj)
+    try:
+        closed = jax.make_jaxpr(lambda *xs: metric(jax.tree_util.tree_unflatten(treedef, xs)))(*leaves)
+    except Exception:  # noqa: BLE001 (a metric that needs a real trajectory: integrate everything)
+        return None
+    needed = {id(x) for x, n in zip(leaves, _needed_inputs(closed.jaxpr)) if n}
+    return tuple(name for name, fields in _form_fields(traj).items() if any(id(x) in needed for x in fields))
 
 
 def levels_for(scene, t1=None) -> int | None:

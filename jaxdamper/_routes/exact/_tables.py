@@ -73,7 +73,7 @@ def _forms(model: LinearModel):
     return Q
 
 
-def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool = False) -> _Tables:
+def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool = False, forms=_FORMS) -> _Tables:
     r"""Tables that make every segment of the replay a handful of matrix-vector products.
 
     A segment of length $\tau = (\sum_l d_l K^l)h + s$ (base-K digits $d_l$, $0 \le s < h$)
@@ -86,15 +86,19 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
     congruent copies, so nothing cancels. All of it is differentiable in $A$ (the parameters).
     `levels` tables reach $K^{levels}$ steps; every level costs every segment a matrix-vector
     product and a quadratic form per integral, so `Exact.prepare` sizes them to the horizon.
-    `stacked`: the six forms as one group (see the module docstring), else one group each."""
+    `stacked`: the forms as one group (see the module docstring), else one group each.
+    `forms`: the names (in _FORMS) of the forms integrated; the others are not built at all."""
     K, L = _K_REPLAY, levels
     n = model.n
-    forms = _forms(model)
-    if stacked:
-        groups = {"all": _FORMS}
+    Qs = _forms(model)
+    forms = tuple(name for name in _FORMS if name in forms)  # _FORMS' order
+    if not forms:
+        groups = {}
+    elif stacked:
+        groups = {"all": forms}
     else:
-        groups = {name: (name,) for name in _FORMS}
-    Q = {g: jnp.stack([forms[name] for name in names], axis=1) for g, names in groups.items()}  # (3, F, n, n)
+        groups = {name: (name,) for name in forms}
+    Q = {g: jnp.stack([Qs[name] for name in names], axis=1) for g, names in groups.items()}  # (3, F, n, n)
     h = jax.lax.stop_gradient(h)  # the step only organises the tables; results do not depend on it
     P1 = jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, h)  # (3, n, n)
 
