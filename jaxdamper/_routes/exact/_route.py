@@ -224,7 +224,8 @@ def forms_read(metric) -> tuple[str, ...] | None:
     except Exception:  # noqa: BLE001 (a metric that needs a real trajectory: integrate everything)
         return None
     needed = {id(x) for x, n in zip(leaves, _needed_inputs(closed.jaxpr)) if n}
-    return tuple(name for name, fields in _form_fields(traj).items() if any(id(x) in needed for x in fields))
+    fields = _form_fields(traj)
+    return tuple(name for name in _FORMS if any(id(x) in needed for x in fields[name]))
 
 
 def levels_for(scene, t1=None) -> int | None:
