@@ -16,6 +16,7 @@ import scipy.linalg
 import jaxdamper as jd
 from jaxdamper._model import FREE, RIGHT, linear_model
 from jaxdamper._routes.exact._kernels import (
+    _derivative_rows,
     _hermite_coeffs,
     _hermite_min,
     _monomials,
@@ -274,13 +275,14 @@ def test_guards_take_one_piece_where_the_two_coincide():
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     C = RNG.normal(size=(1, 13))
     for s in (0.0, 0.07):
-        a, b = _guard_at(-1.0, s, jnp.asarray(C)), _guard_at(-1.0, s, jnp.asarray(np.concatenate([C, C])))
+        a = _guard_at(-1.0, s, _derivative_rows(jnp.asarray(C), 4))
+        b = _guard_at(-1.0, s, _derivative_rows(jnp.asarray(np.concatenate([C, C])), 4))
         assert all(np.array_equal(x, y) for x, y in zip(a, b)) and int(a[4]) == 0
     C2 = np.zeros((2, 13))
     C2[0, :2] = [1.0, 1.0]  # 1 + s
     C2[1, :2] = [0.5, 2.0]  # 0.5 + 2 s: the smaller until s = 0.5
     for s, value, piece in ((0.1, 0.7, 1), (0.9, 1.9, 0)):
-        got = _guard_at(1.0, s, jnp.asarray(C2))
+        got = _guard_at(1.0, s, _derivative_rows(jnp.asarray(C2), 4))
         assert abs(float(got[0]) - value) < 1e-15 and int(got[4]) == piece
 
 

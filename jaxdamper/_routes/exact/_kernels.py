@@ -95,7 +95,13 @@ def _poly3(C, s):
     sum_k |C_k| k^j s^(k-j)), in a dozen operations where an unrolled Horner for four outputs
     took about 200, which the search's guard evaluations repeat four times over (performance
     page, item 11)."""
-    out = jnp.sum(_derivative_rows(C, 4) * _monomials(s, C.shape[-1] - 1)[..., None, :], axis=-1)  # (..., 4)
+    return _poly3_rows(_derivative_rows(C, 4), s)
+
+
+def _poly3_rows(R, s):
+    """`_poly3` from the derivative rows R = `_derivative_rows(C, 4)` (..., 4, m+1): what a
+    caller that evaluates one polynomial at many points forms once."""
+    out = jnp.sum(R * _monomials(s, R.shape[-1] - 1)[..., None, :], axis=-1)  # (..., 4)
     return out[..., 0], out[..., 1], out[..., 2], out[..., 3]
 
 

@@ -33,10 +33,11 @@ import numpy as np
 from ..._linalg import expm, mv
 from ..._model import LinearModel, initial_regime
 from ._kernels import (
+    _derivative_rows,
     _hermite_coeffs,
     _hermite_min,
     _newton_bracket,
-    _poly3,
+    _poly3_rows,
     _powers,
     _put,
     _take,
@@ -165,12 +166,13 @@ def _event_loop(make_step, consts: _SearchConsts, init: _SearchState) -> _Search
 
 
 
-def _guard_at(sign, s, C):
-    """A guard at time s from its pieces' polynomials C (P, 13) from a grid state (the guard is
-    the smaller piece, times `sign`; P = 1 where the pieces coincide): its value, rate, second
-    and third rates, and the active piece."""
-    vals, dvals, ddvals, d3vals = _poly3(C, s)
-    if C.shape[0] == 1:
+def _guard_at(sign, s, R):
+    """A guard at time s from its pieces' polynomials from a grid state, given as their
+    derivative rows R (P, 4, 13) (`_derivative_rows`; the guard is the smaller piece, times
+    `sign`; P = 1 where the pieces coincide): its value, rate, second and third rates, and the
+    active piece."""
+    vals, dvals, ddvals, d3vals = _poly3_rows(R, s)
+    if R.shape[0] == 1:
         k = jnp.zeros((), jnp.int64)
         pick = lambda x: x[0]  # noqa: E731
     else:
@@ -210,21 +212,22 @@ def _refine(sign, C, h, a, b, da, db, kind):
         f, df = cub(sr)
         sr = jnp.clip(sr - f / jnp.where(df != 0, df, 1.0), 0.0, h)
     need_ext = (kind == _GRAZE) | (kind == _EXCURSION)
-    dfun = lambda s: _guard_at(sign, s, C)[1:4]  # noqa: E731 (f', f'', f''')
+    R = _derivative_rows(C, 4)  # (P, 4, 13): once for the six evaluations below
+    dfun = lambda s: _guard_at(sign, s, R)[1:4]  # noqa: E731 (f', f'', f''')
     s_ext = _newton_bracket(dfun, 0.0, h, jnp.sign(da), ext0, tol, need_ext)
-    l_ext = _guard_at(sign, s_ext, C)[0]
+    l_ext = _guard_at(sign, s_ext, R)[0]
     lo = jnp.where(kind == _EXCURSION, s_ext, 0.0)
     hi = jnp.where(kind == _GRAZE, s_ext, h)
     has = jnp.where(kind == _GRAZE, l_ext <= 0, jnp.where(kind == _EXCURSION, l_ext > 0, True))
     # start the root search at the cubic's root in the bracket (bisection-safe)
     root0 = jnp.where(kind == _CROSSING, sr, 0.5 * (lo + hi))
-    fun = lambda s: _guard_at(sign, s, C)[0:3]  # noqa: E731
+    fun = lambda s: _guard_at(sign, s, R)[0:3]  # noqa: E731
     need_root = (kind == _CROSSING) | (need_ext & has)
     root = _newton_bracket(fun, lo, hi, 1.0, root0, tol, need_root)
     root = jnp.where(kind == _EXCURSION, jnp.where(l_ext > 0, root, 0.0), root)
     root = jnp.where(kind == _LEAVING, 0.0, root)
     has = has | (kind == _EXCURSION)
-    piece = _guard_at(sign, root, C)[4]
+    piece = _guard_at(sign, root, R)[4]
     return jnp.where(has, root, jnp.inf), piece
 
 
