@@ -92,7 +92,10 @@ def late_energy(scene, route=None):
     its phase), not as a difference of running integrals from 0, which would cancel
     catastrophically once the late energy falls below ~1e-16 of the early energy. The restart
     costs a second simulation and loses any contact in progress at t1/2 only in its booking,
-    not in the dynamics (the regime follows from the state)."""
+    not in the dynamics (the regime follows from the state). On the exact route both
+    simulations integrate the energy alone (`Exact.forms`), the same route for both, so that
+    the second reuses the first's trace."""
+    route = _for_metric(scene, route, lambda traj: traj.int_energy)
     half = 0.5 * scene.t1
     first = simulate(Scene(scene.structure, scene.damper, scene.initial, half, scene.forcing), route, n_save=2)
     e0 = _e0(first)

@@ -326,9 +326,10 @@ def test_objectives_integrate_only_the_forms_their_metric_reads(ref5, monkeypatc
     tables = _route.tables
     monkeypatch.setattr(_route, "tables", lambda *a, **k: seen.append(k["forms"]) or tables(*a, **k))
     p = jd.get_params(ref5, ["zeta1", "d"])
-    for objective in ("rms", "final-energy"):
+    for objective in ("rms", "final-energy", "slow-mode"):
         jax.make_jaxpr(jd.objective_fn(ref5, objective))(p)  # (a trace: nothing compiled)
-    assert seen == [("x1sq",), ()]
+    # slow-mode's two simulations both ask for the energy, and the second reuses the first's trace
+    assert seen == [("x1sq",), (), ("energy",)]
     monkeypatch.setattr(_route, "tables", tables)
     ts = jnp.linspace(0.0, 1.0, 7) * ref5.t1  # the stacked-forms test's, whose full program is compiled
     full = jd.simulate(ref5, jd.Exact(max_events=256), ts=ts)
