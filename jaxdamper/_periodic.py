@@ -26,7 +26,7 @@ import numpy as np
 
 from ._model import FREE, H, U, V1, W, linear_model
 from ._routes.base import AbstractRoute
-from ._routes.exact import Exact
+from ._routes.exact import Exact, forms_read
 from ._routes.exact._tables import _MAX_LEVELS
 from ._scene import SDOF, Harmonic, Scene
 from ._simulate import _checked
@@ -64,24 +64,29 @@ def _accel_x1(scene: Scene, zs, ts):
     return dz[:, V1]
 
 
+def _orbit_reads(tr):
+    """What the period map reads of a trajectory: the states, the impacts, the RMS and the
+    switch count (so its exact route integrates x1^2 alone: `_Problem.make`, `forms_read`)."""
+    return tr.x1, tr.v1, tr.x2, tr.v2, tr.impacts, tr.rms_x1, tr.n_events
+
+
 def _flow(route, scene, z, Omega, k, frac):
     """The orbit from `z` over one period, sampled at `frac * T` and at T (the last row)."""
     T = 2.0 * jnp.pi * k / Omega
     s = _scene_at(scene, z, Omega, T)
     ts = jnp.concatenate([frac * T, T[None]])
-    tr = route.run(_checked(s), ts)
-    zs = jnp.stack([tr.x1, tr.v1, tr.x2, tr.v2], axis=-1)
-    imp = tr.impacts
+    x1, v1, x2, v2, imp, rms, n_events = _orbit_reads(route.run(_checked(s), ts))
+    zs = jnp.stack([x1, v1, x2, v2], axis=-1)
     entered = imp.valid & (imp.t_start > 0)  # contacts begun inside (0, T]: one per contact per period
     aux = dict(
         zs=zs[:-1],
         a1=_accel_x1(s, zs[:-1], ts[:-1]),
         ts=ts[:-1],
-        rms=tr.rms_x1,
+        rms=rms,
         contacts=jnp.sum(entered),
         t_impact=jnp.where(entered, imp.t_start, -1.0),
         speed_impact=jnp.where(entered, jnp.abs(imp.v_rel_before), jnp.inf),
-        n_events=tr.n_events,
+        n_events=n_events,
         T=T,
     )
     return zs[-1], aux
@@ -147,6 +152,8 @@ class _Problem:
                 f"Steady states need a route with forward-mode derivatives, Exact or Hybrid, not "
                 f"{type(route).__name__}."
             )
+        if isinstance(route, Exact) and route.forms is None:  # the one integral the map reads
+            route = dataclasses.replace(route, forms=forms_read(_orbit_reads))
         if isinstance(route, Hybrid):  # a diffrax route: the Jacobian is taken in forward mode
             import diffrax
 

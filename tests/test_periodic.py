@@ -496,6 +496,9 @@ def test_routes_prepare_themselves_for_a_scene():
     assert not jd.Exact().prepare(_forced(5.0)).linear
     hyb = jd.Hybrid()
     assert hyb.prepare(_forced(5.0)) is hyb
+    # the period map reads x1^2 alone of the integrals (`_orbit_reads`): its route integrates
+    # that one (the orbits' tests then check what it computes)
+    assert _periodic._Problem.make(_forced(5.0)).route.forms == ("x1sq",)
 
 
 def test_period_map_grows_tables_that_do_not_reach_a_period(rattling):
