@@ -58,8 +58,8 @@ class Exact(AbstractRoute):
       exactly the linear system of Eqs. 5-6 (d a concrete zero, unclamped Kelvin-Voigt): the
       horizon is then one matrix exponential, and no impacts are recorded (the walls coincide;
       every zero crossing of y would be one). Setting it by hand for any other scene is refused.
-    - `stack_forms`: integrate the six quadratic forms (x1^2, tip^2, energy, the two
-      dissipation rates, external power) as one stacked array (default False: each its own,
+    - `stack_forms`: integrate the quadratic forms (x1^2, tip^2, energy, the two dissipation
+      rates, external power; those `forms` names) as one stacked array (default False: each its own,
       so that a jitted metric computes only the ones it reads). `simulate` sets it where it is
       called outside jit, which returns every output: the stacked tables and integrals compile
       once where the separate ones compile six times (performance page, item 10).
