@@ -29,7 +29,7 @@ from ._metrics import OBJECTIVES as _TRAJECTORY_OBJECTIVES
 from ._metrics import _e0
 from ._routes.exact import Exact, forms_read
 from ._scene import Harmonic, InitialState, Scene
-from ._simulate import simulate
+from ._simulate import default_route, simulate
 
 
 def _contact(s):
@@ -166,11 +166,29 @@ def _for_metric(scene, route, metric):
 
 def sensitivity(scene, wrt, metric="rms", route=None):
     """Value and gradient of a metric with respect to the named parameters (reverse mode,
-    switching times included). Returns (value, {name: derivative})."""
-    f = objective_fn(scene, metric, route)
+    switching times included). Returns (value, {name: derivative}).
+
+    For a metric of a trajectory (a name in `jaxdamper._metrics.OBJECTIVES`, or a function) the
+    scene is an argument of the compiled function, not a constant of it: a later call with a
+    scene of the same kind, the same route, metric and names (another design, another horizon)
+    reuses the compilation. The route is prepared for the scene here, where its values are
+    concrete (`Exact.prepare`: the tables' levels; the linear form where d = 0 and d is not
+    differentiated)."""
     p0 = get_params(scene, wrt)
-    value, grad = eqx.filter_jit(jax.value_and_grad(f))(p0)
-    return value, grad
+    if isinstance(metric, str) and metric not in _TRAJECTORY_OBJECTIVES:  # scene-level objectives
+        return eqx.filter_jit(jax.value_and_grad(objective_fn(scene, metric, route)))(p0)
+    if route is None:
+        route = default_route(scene)
+    if isinstance(route, Exact):
+        # a differentiated d keeps the switching machinery (the linear form has no d)
+        route = dataclasses.replace(route.prepare(scene), linear=route.linear) if "d" in p0 else route.prepare(scene)
+    return _sensitivity_jit(scene, p0, metric, route)
+
+
+@eqx.filter_jit
+def _sensitivity_jit(scene, p0, metric, route):
+    """`sensitivity`'s compiled work: the scene, and the parameters' values, are arguments."""
+    return jax.value_and_grad(objective_fn(scene, metric, route))(p0)
 
 
 # ---------------------------------------------------------------- bounds by reparametrisation

@@ -46,6 +46,28 @@ def test_exact_gradient_matches_finite_differences(ref1, exact_grad):
         assert abs(exact_grad[1][name] - fd) <= 1e-6 * abs(fd) + floor, (name, exact_grad[1][name], fd)
 
 
+def test_sensitivity_reuses_its_compilation_for_another_scene(ref1, exact_grad, monkeypatch):
+    """`sensitivity` takes the scene as an argument of its compiled function: another scene of
+    the same kind (another clearance and zeta1), with the same route, metric and names, is not
+    traced again (the spy on the replay's tables sees no call), and its gradient is that
+    scene's: within 1e-6 of a 5-point stencil on its own objective in d (the tolerance of the
+    test above)."""
+    from jaxdamper._routes.exact import _route
+
+    other = jd.set_params(ref1, {"d": 0.06, "zeta1": 0.12})
+    seen = []
+    tables = _route.tables
+    monkeypatch.setattr(_route, "tables", lambda *a, **k: seen.append(1) or tables(*a, **k))
+    value, grad = jd.sensitivity(other, NAMES, "rms", jd.Exact())  # exact_grad compiled it for ref1
+    assert seen == []
+    monkeypatch.setattr(_route, "tables", tables)
+    f = jax.jit(jd.objective_fn(other, "rms", jd.Exact()))
+    d0, h = 0.06, 1e-4 * 0.06
+    F = [float(f({"d": d0 + k * h})) for k in (-2, -1, 1, 2)]
+    fd = (F[0] - 8 * F[1] + 8 * F[2] - F[3]) / (12 * h)
+    assert float(value) != exact_grad[0] and abs(float(grad["d"]) - fd) <= 1e-6 * abs(fd), (float(grad["d"]), fd)
+
+
 def test_hybrid_reverse_forward_and_exact_agree(ref1, exact_grad):
     """Hybrid gradients, reverse mode (recursive checkpointing) and forward mode, against the
     exact route's. At rtol 1e-11 the hybrid gradient is within 1e-6 of the exact one (measured
