@@ -55,10 +55,13 @@ def test_sensitivity_reuses_its_compilation_for_another_scene(ref1, exact_grad, 
     from jaxdamper._routes.exact import _route
 
     other = jd.set_params(ref1, {"d": 0.06, "zeta1": 0.12})
+    # compiled for ref1 by exact_grad, unless the suite's setting fixture cleared jax's caches
+    # since (it runs after module fixtures): then compiled here
+    jd.sensitivity(ref1, NAMES, "rms", jd.Exact())
     seen = []
     tables = _route.tables
     monkeypatch.setattr(_route, "tables", lambda *a, **k: seen.append(1) or tables(*a, **k))
-    value, grad = jd.sensitivity(other, NAMES, "rms", jd.Exact())  # exact_grad compiled it for ref1
+    value, grad = jd.sensitivity(other, NAMES, "rms", jd.Exact())
     assert seen == []
     monkeypatch.setattr(_route, "tables", tables)
     f = jax.jit(jd.objective_fn(other, "rms", jd.Exact()))
