@@ -157,7 +157,7 @@ def _for_metric(scene, route, metric):
     forms `metric` reads (`Exact.forms`, `forms_read`): the rms objective traces the replay's
     x1^2 integral alone, where dead-code elimination would drop the other five only after
     tracing them (performance page, item 12). Another route, or forms already set: `route`."""
-    exact = route if route is not None else (Exact() if Exact().supports(scene) is None else None)
+    exact = route if route is not None else default_route(scene)
     if not isinstance(exact, Exact) or exact.forms is not None:
         return route
     forms = forms_read(metric)
@@ -180,8 +180,9 @@ def sensitivity(scene, wrt, metric="rms", route=None):
     if route is None:
         route = default_route(scene)
     if isinstance(route, Exact):
+        prepared = route.prepare(scene)
         # a differentiated d keeps the switching machinery (the linear form has no d)
-        route = dataclasses.replace(route.prepare(scene), linear=route.linear) if "d" in p0 else route.prepare(scene)
+        route = dataclasses.replace(prepared, linear=route.linear) if "d" in p0 else prepared
     return _sensitivity_jit(scene, p0, metric, route)
 
 
