@@ -19,13 +19,14 @@ from jaxdamper._routes.exact._kernels import (
     _derivative_rows,
     _hermite_coeffs,
     _hermite_min,
+    _materialized,
     _monomials,
     _newton_bracket,
     _poly3,
+    _poly_eval,
     _powers,
     _put,
     _take,
-    _taylor_eval,
     _taylor_table,
 )
 from jaxdamper._routes.exact._search import (
@@ -60,6 +61,22 @@ def test_take_and_put_match_numpy_indexing():
     assert np.array_equal(jax.vmap(lambda i: _take(x, i, 3))(idx), x[np.asarray(idx), 3])
 
 
+def test_materialized_is_the_tree_where_pred_and_zeros_where_not():
+    """`_materialized(tree, pred)`: the tree itself where pred holds and zeros where not, under
+    jit and under vmap with a batched pred (bitwise: it only moves values)."""
+    tree = (RNG.normal(size=(6, 2)), np.asarray(3), np.asarray([True, False]))
+    f = jax.jit(_materialized)
+    for pred in (True, False):
+        got = f(tree, jnp.asarray(pred))
+        for g, x in zip(got, tree):
+            assert g.dtype == jnp.asarray(x).dtype
+            assert np.array_equal(g, x if pred else np.zeros_like(x))
+    xs = RNG.normal(size=(4, 3))
+    preds = jnp.asarray([True, False, True, False])
+    got = jax.vmap(_materialized)(xs, preds)
+    assert np.array_equal(got, np.where(np.asarray(preds)[:, None], xs, 0.0))
+
+
 @pytest.mark.parametrize("shape", [(), (8,), (2, 3)])
 def test_monomials_are_the_powers_for_any_shape(shape):
     """`_monomials(s, 12)` is [1, s, ..., s^12] along a new last axis, for a scalar s and for
@@ -82,6 +99,40 @@ def test_poly3_gives_values_and_three_derivatives():
     for k, g in enumerate(got):
         want = np.array([[_P.polyval(s, _P.polyder(c, k) if k else c) for c in row] for row in C])
         assert np.max(np.abs(np.asarray(g) - want)) < 1e-13 * max(1.0, np.max(np.abs(want)))
+
+
+@pytest.mark.parametrize("s_shape", [(), (8, 1)])
+def test_poly_eval_and_its_derivatives_match_numpy(s_shape):
+    """`_poly_eval(U, s)` (Horner's rule, with a custom derivative through the monomials) for
+    degree-12 rows U (13, 5) at a scalar s and at the replay's (8, 1) Gauss-Legendre layout:
+    its value, its forward derivative in U and s, and its reverse-mode gradient against numpy's
+    polynomials. |U| ~ 1 and |s| < 1, so each sum of 13 terms errs by a few ulp of
+    sum_j |U_j| |s|^j < 13: 1e-13 absolute is ~40 eps of that bound."""
+    U = RNG.normal(size=(13, 5))
+    s = RNG.uniform(-1.0, 1.0, size=s_shape)
+    dU = RNG.normal(size=U.shape)
+    ds = RNG.normal(size=s_shape)
+    val = lambda U, s: np.stack([_P.polyval(np.asarray(s), U[:, i]) for i in range(5)], axis=-1)  # noqa: E731
+    der = lambda U, s: np.stack([_P.polyval(np.asarray(s), _P.polyder(U[:, i])) for i in range(5)], axis=-1)  # noqa: E731
+    sv, dsv = (s[..., 0], ds[..., 0:1]) if s_shape else (s, ds)  # the nodes (8,), their tangents (8, 1)
+    want = val(U, sv)  # (5,) or (8, 5)
+    got = np.asarray(_poly_eval(jnp.asarray(U), jnp.asarray(s)))
+    assert got.shape == want.shape
+    assert np.max(np.abs(got - want)) < 1e-13
+    out, tan = jax.jvp(_poly_eval, (jnp.asarray(U), jnp.asarray(s)), (jnp.asarray(dU), jnp.asarray(ds)))
+    want_tan = val(dU, sv) + dsv * der(U, sv)
+    assert np.max(np.abs(np.asarray(out) - want)) < 1e-13
+    assert np.max(np.abs(np.asarray(tan) - want_tan)) < 1e-12  # |p'| sums 12 j|U_j| terms
+    # reverse mode: the gradient of a weighted sum is the transpose of the same derivative
+    # (gU sums at most 8 products |w s^j| < 4 per entry, gs the derivative's 12 terms: 1e-12
+    # absolute, as for the tangent)
+    w = RNG.normal(size=want.shape)
+    gU, gs = jax.grad(lambda U, s: jnp.sum(w * _poly_eval(U, s)), argnums=(0, 1))(jnp.asarray(U), jnp.asarray(s))
+    powers = np.asarray(sv)[..., None] ** np.arange(13)  # s.shape + (13,)
+    want_gU = powers.reshape(-1, 13).T @ w.reshape(-1, 5)
+    want_gs = np.sum(w * der(U, sv), axis=-1)
+    assert np.max(np.abs(np.asarray(gU) - want_gU)) < 1e-12
+    assert np.max(np.abs(np.asarray(gs).reshape(np.shape(want_gs)) - want_gs)) < 1e-12
 
 
 @pytest.mark.parametrize("case", ["interior", "left-end", "right-end", "quadratic", "monotone"])
@@ -146,7 +197,7 @@ def test_powers_match_repeated_products(K):
 
 
 def test_taylor_polynomial_is_the_exponential_over_a_grid_interval():
-    """The search's state within a grid interval, `_taylor_eval(TP z, s)` with TP = [A^j/j!]_{j<=12},
+    """The search's state within a grid interval, `_poly_eval(TP z, s)` with TP = [A^j/j!]_{j<=12},
     against scipy's expm: at |A| s up to 2 pi/32 (one grid step) the series' remainder is
     (2 pi/32)^13/13! ~ 1e-19, so the two agree to round-off (1e-15 relative)."""
     A = RNG.normal(size=(4, 4))
@@ -154,7 +205,7 @@ def test_taylor_polynomial_is_the_exponential_over_a_grid_interval():
     z = RNG.normal(size=4)
     TP = _taylor_table(jnp.asarray(A))
     for s in (0.0, 0.05, 2 * math.pi / 32):
-        got = np.asarray(_taylor_eval(TP @ z, s))
+        got = np.asarray(_poly_eval(TP @ z, s))
         want = scipy.linalg.expm(A * s) @ z
         assert np.max(np.abs(got - want)) < 1e-15 * np.max(np.abs(want)) + 1e-16
 

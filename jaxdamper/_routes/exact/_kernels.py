@@ -1,7 +1,8 @@
 """Numerical kernels of the exact route, free of the model: branch-free indexing, polynomial
-evaluation, safeguarded Newton, Hermite minima, matrix powers and Taylor tables, and the
-batching helpers that keep a vmapped `lax.cond` a branch. Each is unit-tested on its own
-(`tests/test_exact_kernels.py`)."""
+evaluation, safeguarded Newton, Hermite minima, matrix powers and Taylor tables; the batching
+helpers that keep a vmapped `lax.cond` a branch; and `_materialized`, which keeps XLA:CPU's
+fusion from computing a value again inside each of its consumers. Each is unit-tested on its
+own (`tests/test_exact_kernels.py`)."""
 
 from __future__ import annotations
 
@@ -137,6 +138,15 @@ def _newton_bracket(fun, lo, hi, flo, s0, tol, active, maxiter=40):
     return s
 
 
+def _materialized(tree, pred):
+    """`tree` where `pred` (a runtime boolean scalar), zeros where not, as a `lax.cond`, so that
+    XLA:CPU computes it once into buffers: its fusion passes otherwise recompute a producer
+    inside every consumer that reads part of it, and `optimization_barrier` does not stop them
+    (it is expanded before fusion). The zeros make the branches differ, which keeps XLA from
+    folding the cond away. Under vmap with a batched `pred` it is a select."""
+    return jax.lax.cond(pred, lambda t: t, lambda t: jax.tree_util.tree_map(jnp.zeros_like, t), tree)
+
+
 @jax.custom_batching.custom_vmap
 def _any_member(flag):
     """`flag` (a boolean scalar); under vmap, whether any member's is set, unbatched. As a
@@ -161,10 +171,34 @@ def _powers(M, K):
     return X[..., : K + 1, :, :]
 
 
-def _taylor_eval(U, s):
-    """sum_j U_j s^j for Taylor rows U (13, n): the state a time s after the one U came from
-    (a contraction with the monomials, `_monomials`; a few ulp of sum_j |U_j| s^j, like Horner's rule)."""
-    return jnp.sum(_monomials(s, U.shape[0] - 1)[:, None] * U, axis=0)
+@jax.custom_jvp
+def _poly_eval(U, s):
+    """sum_j U_j s^j over the leading axis of U (m+1, ...), s broadcast against U[0]: Horner's
+    rule, m fused multiply-adds per output. For Taylor rows U = [A^j/j! z]_j (13, n) it is the
+    state a time s after z.
+
+    Its derivative contracts the tangents with the monomials of s (`_monomials`) over a last
+    axis, so that reverse mode keeps one array of powers as its residual and transposes to an
+    outer product, where the derivative of Horner's chain would keep and transpose m steps
+    (a lone value_and_grad of scene 1's RMS objective took 3.0-3.6 ms with Horner's chain
+    differentiated, 2.2 ms with the monomials throughout and 2.4-2.7 ms with this rule, in a
+    noisy phase of the machine; *one-off*)."""
+    acc = U[-1]
+    for j in range(U.shape[0] - 2, -1, -1):
+        acc = acc * s + U[j]
+    return acc
+
+
+@_poly_eval.defjvp
+def _poly_eval_jvp(primals, tangents):
+    U, s = primals
+    dU, ds = tangents
+    m = U.shape[0] - 1
+    V = _monomials(s, m)  # s.shape + (m+1,)
+    last = lambda X: jnp.moveaxis(X, 0, -1)  # noqa: E731 (the coefficient axis last)
+    D = U[1:] * jnp.arange(1, m + 1, dtype=U.dtype).reshape((m,) + (1,) * (U.ndim - 1))  # p' coefficients
+    out = _poly_eval(U, s)
+    return out, jnp.sum(V * last(dU), axis=-1) + ds * jnp.sum(V[..., :m] * last(D), axis=-1)
 
 
 def _no_tangents(tree):

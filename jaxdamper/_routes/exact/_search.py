@@ -36,12 +36,13 @@ from ._kernels import (
     _derivative_rows,
     _hermite_coeffs,
     _hermite_min,
+    _materialized,
     _newton_bracket,
     _poly3_rows,
+    _poly_eval,
     _powers,
     _put,
     _take,
-    _taylor_eval,
     _taylor_table,
 )
 from ._tables import _STEP_SQUARINGS
@@ -275,9 +276,13 @@ def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin):
     first_k = jnp.min(jnp.where(jnp.any(flag, axis=1), jnp.arange(K), K))
     found = first_k < K
     k = jnp.minimum(first_k, K - 1)
-    iv = _Interval(z=_take(Z, k), a=_take(a, k), b=_take(b, k), da=_take(da, k), db=_take(db, k),
-                   kind=_take(kind, k), flag=_take(flag, k), t=_take(tk, k), t_end=_take(tk, k + 1),
-                   z_end=_take(Z, k + 1))
+    # the interval's values as one array, sliced once and materialised (`_materialized`; they
+    # are read only where an interval is flagged): read field by field, XLA:CPU recomputed the
+    # block's flags inside each of a dozen consumers (performance page, item 13)
+    F = jnp.stack([a, b, da, db, kind.astype(a.dtype), flag.astype(a.dtype)], axis=1)  # (K, 6, 2)
+    Fk = _materialized(_take(F, k), found)
+    iv = _Interval(z=_take(Z, k), a=Fk[0], b=Fk[1], da=Fk[2], db=Fk[3], kind=Fk[4].astype(kind.dtype),
+                   flag=Fk[5] > 0.5, t=_take(tk, k), t_end=_take(tk, k + 1), z_end=_take(Z, k + 1))
     return found, iv, tk[K], Z[K]
 
 
@@ -337,7 +342,7 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     s_ev = jnp.where(hit, root, 0.0)
 
     def taylor(z_a, s):
-        return _taylor_eval(mv(_take(consts.TP, r), z_a), s)
+        return _poly_eval(mv(_take(consts.TP, r), z_a), s)
 
     if batched:
         zm = taylor(iv.z, s_ev)

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..._linalg import expm, mm, mv
 from ..._model import V2, LinearModel
-from ._kernels import _TAYLOR_ORDER, _monomials, _powers, _take, _taylor_eval, _taylor_table
+from ._kernels import _poly_eval, _powers, _take, _taylor_table
 
 _STEP_SQUARINGS = 24  # squarings for one grid step's exponential: its alpha_4 is about 2 pi/32 times
 # the regime's non-normality; 2^24 of headroom, and a NaN beyond it is caught (`_replay_tables`)
@@ -226,12 +226,13 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
     # to degree 15; the integrand's Taylor terms beyond are (2 rho s)^16/16! ~ 2e-20 relative)
     U = mv(TPr, z)  # (13, n)
     tn = 0.5 * s * (1.0 + _GL_X)  # (8,)
-    V = _monomials(tn, _TAYLOR_ORDER)  # (8, 13) powers, by doubling (pow is a libm call per entry)
-    Zn = jnp.sum(V[:, :, None] * U[None], axis=1)  # (8, n)
+    # Horner's rule (`_poly_eval`): as a contraction with the nodes' monomials, XLA:CPU fused the
+    # powers into the reduction and recomputed them for every output (performance page, item 13)
+    Zn = _poly_eval(U, tn[:, None])  # (8, n)
     for g, Qg in Qr.items():  # Qg (F, n, n)
         QZ = jnp.sum(Qg[None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
         ints[g] = ints[g] + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
-    return _taylor_eval(U, s), ints
+    return _poly_eval(U, s), ints
 
 
 def _segment(tb: _Tables, r, z, tau):
