@@ -18,7 +18,7 @@ from jaxdamper._model import FREE, RIGHT, linear_model
 from jaxdamper._routes.exact._kernels import (
     _derivative_rows,
     _hermite_coeffs,
-    _hermite_min,
+    _hermite_dip,
     _materialized,
     _monomials,
     _newton_bracket,
@@ -135,29 +135,33 @@ def test_poly_eval_and_its_derivatives_match_numpy(s_shape):
     assert np.max(np.abs(np.asarray(gs).reshape(np.shape(want_gs)) - want_gs)) < 1e-12
 
 
-@pytest.mark.parametrize("case", ["interior", "left-end", "right-end", "quadratic", "monotone"])
-def test_hermite_min_is_the_cubics_minimum(case):
+@pytest.mark.parametrize("case", ["interior", "quadratic", "downward", "steep-left", "steep-right", "dip-below"])
+def test_hermite_dip_is_the_cubics_minimum(case):
     """The cubic Hermite interpolant of (a, da), (b, db) over [0, h] takes those end values and
-    slopes, and `_hermite_min` is its minimum over [0, h]: against the cubic at its ends and at
-    numpy's roots of its derivative in [0, h] (to round-off, 1e-14 of values ~ 1)."""
+    slopes, and where da < 0 < db (the only intervals the search's graze test reads)
+    `_hermite_dip` is its minimum over [0, h]: against the cubic at its ends and at numpy's
+    roots of its derivative in [0, h], for either sign of the cubic term, none, and slopes
+    10^6 apart. To round-off of the terms' size, 1e-14 of |a| + |b| + |da| h + |db| h."""
     h = 0.2
     a, b, da, db = {
         "interior": (1.0, 0.8, -5.0, 4.0),
-        "left-end": (0.1, 1.0, 2.0, 3.0),
-        "right-end": (1.0, 0.2, -1.0, -2.0),
         "quadratic": (0.5, 0.5, -2.0, 2.0),  # symmetric: c3 = 0
-        "monotone": (1.0, -1.0, -10.0, -10.0),
+        "downward": (0.5, 1.0, -1.0, 1.0),  # c3 < 0
+        "steep-left": (1.0, 0.3, -1e3, 1e-3),
+        "steep-right": (0.3, 1.0, -1e-3, 1e3),
+        "dip-below": (0.01, 0.02, -1.0, 1.0),  # the minimum below zero: a grazing contact
     }[case]
     c2, c3 = (float(c) for c in _hermite_coeffs(a, b, da, db, h))
     p = lambda s: a + da * s + c2 * s**2 + c3 * s**3  # noqa: E731
     dp = lambda s: da + 2 * c2 * s + 3 * c3 * s**2  # noqa: E731
-    assert abs(p(h) - b) < 1e-14 and abs(dp(h) - db) < 1e-13
+    scale = abs(a) + abs(b) + abs(da) * h + abs(db) * h
+    assert abs(p(h) - b) < 1e-14 * scale and abs(dp(h) - db) < 1e-13 * scale / h
     crit = [r.real for r in np.roots([3 * c3, 2 * c2, da]) if abs(r.imag) < 1e-12 and 0 <= r.real <= h]
     want = min([p(0.0), p(h)] + [p(r) for r in crit])
-    assert abs(float(_hermite_min(a, b, da, db, h)) - want) < 1e-14
-    assert (len(crit) > 0) == (case in ("interior", "quadratic"))
-    if case == "quadratic":
-        assert c3 == 0.0
+    assert len(crit) >= 1  # da < 0 < db: an interior minimum
+    assert abs(float(_hermite_dip(a, b, da, db, h)) - want) < 1e-14 * scale
+    # the cases cover what they are named for
+    assert {"interior": c3 > 0, "quadratic": c3 == 0.0, "downward": c3 < 0, "dip-below": want < 0}.get(case, True)
 
 
 def test_newton_bracket_converges_and_falls_back_to_bisection():
@@ -210,12 +214,15 @@ def test_taylor_polynomial_is_the_exponential_over_a_grid_interval():
         assert np.max(np.abs(got - want)) < 1e-15 * np.max(np.abs(want)) + 1e-16
 
 
-@pytest.fixture(scope="module")
-def tables():
+@pytest.fixture(scope="module", params=[False, True], ids=["per-form", "stacked"])
+def tables(request):
+    """Scene 1's replay tables with three levels, each form its own group (x1^2's remainder
+    integrated as a rank-one form, `_tables._RANK_ONE`) or the six stacked (through the state
+    at the Gauss-Legendre nodes)."""
     scene = jd.io.reference_scene()
     model = linear_model(scene)
     h = _grid_steps(model, scene, 32)
-    return model, _replay_tables(model, h, levels=3)
+    return model, _replay_tables(model, h, levels=3, stacked=request.param)
 
 
 def test_digits_spell_the_segments_steps(tables):

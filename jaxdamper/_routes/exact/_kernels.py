@@ -45,18 +45,22 @@ def _taylor_table(A, order=None):
     return jnp.stack(out)
 
 
-def _hermite_min(a, b, da, db, h):
-    """Minimum over [0, h] of the cubic Hermite interpolant of (a, da) and (b, db)."""
-    # p(s) = a + da s + c2 s^2 + c3 s^3
-    c2, c3 = _hermite_coeffs(a, b, da, db, h)
-    disc = c2**2 - 3 * c3 * da
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    safe = jnp.where(jnp.abs(c3) > 0, c3, 1.0)
-    r1 = jnp.where(jnp.abs(c3) > 0, (-c2 + sq) / (3 * safe), -da / jnp.where(c2 != 0, 2 * c2, 1.0))
-    r2 = jnp.where(jnp.abs(c3) > 0, (-c2 - sq) / (3 * safe), r1)
-    p = lambda s: a + da * s + c2 * s**2 + c3 * s**3  # noqa: E731
-    cand = jnp.stack([p(jnp.clip(r1, 0, h)), p(jnp.clip(r2, 0, h)), a, b])
-    return jnp.min(cand)
+def _hermite_dip(a, b, da, db, h):
+    """The minimum over [0, h] of the cubic Hermite interpolant of (a, da) and (b, db) where
+    da < 0 < db (elsewhere a finite value of no meaning). There its derivative changes sign once
+    in (0, h), at u* h with u* = -da h / (C2 + sqrt(C2^2 - 3 C3 da h)) in the scaled cubic
+    a + da h u + C2 u^2 + C3 u^3 on [0, 1] (the root of p' that is a minimum, for either sign of
+    C3, in the form free of cancellation), which is the interpolant's minimum over [0, h]: one
+    division and one square root (the search tests every grid interval with it; the general
+    minimum, with both critical points and the ends, took four divisions and two evaluations,
+    and the search 25% longer: performance page, item 14)."""
+    D = da * h
+    db_h = db * h
+    C2 = 3.0 * (b - a) - 2.0 * D - db_h
+    C3 = D + db_h - 2.0 * (b - a)
+    den = C2 + jnp.sqrt(jnp.maximum(C2 * C2 - 3.0 * C3 * D, 0.0))
+    u = -D / jnp.where(den > 0, den, 1.0)
+    return a + u * (D + u * (C2 + u * C3))
 
 
 def _hermite_coeffs(a, b, da, db, h):

@@ -114,8 +114,8 @@ def _switch(tb: _Tables, target, carry: _Carry, inp) -> tuple[_Carry, tuple[_Swi
     # as values); its derivative is minus the previous switching time's, and the Taylor
     # remainder's polynomial in it carries that into the state (A z dt) and the integrals
     tau = jnp.where(ok, ev.t - carry.t, 0.0)
-    Pe, We, TPr, Qr = _loop_entries(tb, seg.r, seg.digits, seg.d_tables)
-    zm, ints = _apply(tb, seg.r, carry.z, tau, Pe, We, jnp.where(ok, seg.n_steps, 0.0), TPr, Qr)
+    Pe, We, TPr, Qr, Cr = _loop_entries(tb, seg.r, seg.digits, seg.d_tables)
+    zm, ints = _apply(tb, seg.r, carry.z, tau, Pe, We, jnp.where(ok, seg.n_steps, 0.0), TPr, Qr, Cr)
     # ev.t is the search's converged time, so the correction below is ~round-off in value; its
     # derivative is the implicit-function-theorem sensitivity of the switching time. The values
     # are the search's own (one trajectory, computed once): two computations of an

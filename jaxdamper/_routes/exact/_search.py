@@ -35,7 +35,7 @@ from ..._model import LinearModel, initial_regime
 from ._kernels import (
     _derivative_rows,
     _hermite_coeffs,
-    _hermite_min,
+    _hermite_dip,
     _materialized,
     _newton_bracket,
     _poly3_rows,
@@ -262,7 +262,7 @@ def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin):
     a, b = ell[:-1], ell[1:]
     da, db = dell[:-1], dell[1:]
     curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
-    hmin = jax.vmap(jax.vmap(_hermite_min, (0, 0, 0, 0, None)), (1, 1, 1, 1, None), 1)(a, b, da, db, dt)
+    hmin = _hermite_dip(a, b, da, db, dt)  # (the minimum where da < 0 < db, which `graze` requires)
     cross = (a > 0) & (b <= 0)
     graze = (a > 0) & (b > 0) & (da < 0) & (db > 0) & (hmin < graze_margin * dt**2 * curv)
     is0 = (jnp.arange(K) == 0)[:, None] & first

@@ -47,6 +47,7 @@ class _Tables(eqx.Module):
     W: dict  # group -> (L, 3, K+1, F, n, n): int_0^{k K^l h} e^{A^T t} Q_f e^{A t} dt
     TP: jnp.ndarray  # (3, 13, n, n) A^j / j!
     Q: dict  # group -> (3, F, n, n), the group's quadratic forms per regime
+    C: dict  # group -> (3, F, n) for a group of rank-one forms, Q_f = c_f c_f^T (`_RANK_ONE`)
     groups: dict = eqx.field(static=True)  # group -> the names of its F forms, in order
 
 
@@ -71,6 +72,16 @@ def _forms(model: LinearModel):
     Q = {name: q[None] * regimes for name, q in zip(_FORMS, base)}
     Q["d_contact"] = Q["d_contact"] * jnp.asarray([0.0, 1.0, 1.0])[:, None, None]  # free flight: none
     return Q
+
+
+_RANK_ONE = ("x1sq", "tipsq")  # the forms that are squares of one linear form, (c . z)^2
+
+
+def _rank_one(model: LinearModel):
+    """The rank-one forms' vectors, name -> (3, n) per regime: x1^2 = (c_x1 . z)^2 and
+    tip^2 = (c_tip . z)^2 (`_forms` builds the same forms as outer products)."""
+    regimes = jnp.ones((3, 1))
+    return {"x1sq": model.c_x1[None] * regimes, "tipsq": model.c_tip[None] * regimes}
 
 
 def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool = False, forms=_FORMS) -> _Tables:
@@ -99,6 +110,9 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
     else:
         groups = {name: (name,) for name in forms}
     Q = {g: jnp.stack([Qs[name] for name in names], axis=1) for g, names in groups.items()}  # (3, F, n, n)
+    cs = _rank_one(model)
+    C = {g: jnp.stack([cs[name] for name in names], axis=1) for g, names in groups.items()
+         if all(name in _RANK_ONE for name in names)}  # (3, F, n)
     h = jax.lax.stop_gradient(h)  # the step only organises the tables; results do not depend on it
     P1 = jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, h)  # (3, n, n)
 
@@ -134,7 +148,7 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
     P_all = eqx.error_if(Ps, ~jnp.all(jnp.isfinite(Ps[0])), overflow)
     # each form's check rides on its own table, so that a form the metric drops takes its check along
     Ws = {g: eqx.error_if(Wg, ~jnp.all(jnp.isfinite(Wg[0])), overflow) for g, Wg in Ws.items()}
-    return _Tables(h=h, P=P_all, W=Ws, TP=TP, Q=Q, groups=groups)
+    return _Tables(h=h, P=P_all, W=Ws, TP=TP, Q=Q, C=C, groups=groups)
 
 
 def _quad(Wf, z):
@@ -198,25 +212,28 @@ def _loop_tangents(tb: _Tables, r, digits):
 def _loop_entries(tb: _Tables, r, digits, d):
     """What one segment of the replay's loops reads of the tables: the values from the tables
     behind `stop_gradient`, the derivatives from the segment's slice `d` of `_loop_tangents`.
-    (P entries [L of (n, n)], W entries [L of {group: (F, n, n)}], TP[r], {group: Q[r]}.) The small
-    per-regime tables TP and Q are read in the loop as they are: their tangents gathered outside
-    took a lone value_and_grad in (d, zeta1, x20) from 2.7 to 3.1 ms and changed a sweep's by
-    noise (*one-off*)."""
+    (P entries [L of (n, n)], W entries [L of {group: (F, n, n)}], TP[r], {group: Q[r]},
+    {group: C[r]}.) The small per-regime tables TP, Q and C are read in the loop as they are:
+    their tangents gathered outside took a lone value_and_grad in (d, zeta1, x20) from 2.7 to
+    3.1 ms and changed a sweep's by noise (*one-off*)."""
     sg = jax.lax.stop_gradient
     L = tb.P.shape[0]
     Pe = [_take(sg(tb.P), lvl, r, digits[lvl]) + d["P"][lvl] for lvl in range(L)]
     We = [{g: _take(sg(Wg), lvl, r, digits[lvl]) + d["W"][g][lvl] for g, Wg in tb.W.items()}
           for lvl in range(L)]
-    return Pe, We, _take(tb.TP, r), {g: _take(Qg, r) for g, Qg in tb.Q.items()}
+    return (Pe, We, _take(tb.TP, r), {g: _take(Qg, r) for g, Qg in tb.Q.items()},
+            {g: _take(Cg, r) for g, Cg in tb.C.items()})
 
 
 
-def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
+def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None, Cr=None):
     """State after the segment from z, and its integrals {group: (F,)}, given its table entries
-    (and the regime's Taylor table and forms, `TPr` and `Qr`, read from `tb` if not given);
-    tau carries the derivative (through the Taylor remainder s = tau - n_steps h)."""
+    (and the regime's Taylor table, forms and rank-one vectors, `TPr`, `Qr` and `Cr`, read from
+    `tb` if not given); tau carries the derivative (through the Taylor remainder
+    s = tau - n_steps h)."""
     TPr = _take(tb.TP, r) if TPr is None else TPr
     Qr = {g: _take(Qg, r) for g, Qg in tb.Q.items()} if Qr is None else Qr
+    Cr = {g: _take(Cg, r) for g, Cg in tb.C.items()} if Cr is None else Cr
     s = jnp.maximum(tau, 0.0) - n_steps * _take(tb.h, r)
     ints = {g: jnp.zeros((len(names),), z.dtype) for g, names in tb.groups.items()}
     for lvl in range(len(Pe)):
@@ -228,8 +245,15 @@ def _apply(tb: _Tables, r, z, tau, Pe, We, n_steps, TPr=None, Qr=None):
     tn = 0.5 * s * (1.0 + _GL_X)  # (8,)
     # Horner's rule (`_poly_eval`): as a contraction with the nodes' monomials, XLA:CPU fused the
     # powers into the reduction and recomputed them for every output (performance page, item 13)
-    Zn = _poly_eval(U, tn[:, None])  # (8, n)
+    if any(g not in Cr for g in Qr):
+        Zn = _poly_eval(U, tn[:, None])  # (8, n)
     for g, Qg in Qr.items():  # Qg (F, n, n)
+        if g in Cr:
+            # a rank-one form (c . z)^2: the scalar polynomial c . z(t) at the nodes, squared
+            # (its coefficients c . U_j: a twelfth of the work of the state at the nodes)
+            pn = _poly_eval(jnp.sum(U[:, None, :] * Cr[g][None], axis=-1), tn[:, None])  # (8, F)
+            ints[g] = ints[g] + 0.5 * s * jnp.sum(_GL_W[:, None] * pn * pn, axis=0)
+            continue
         QZ = jnp.sum(Qg[None] * Zn[:, None, None, :], axis=-1)  # (8, F, n)
         ints[g] = ints[g] + 0.5 * s * jnp.sum(_GL_W[:, None] * jnp.sum(QZ * Zn[:, None, :], axis=-1), axis=0)
     return _poly_eval(U, s), ints
