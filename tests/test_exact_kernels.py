@@ -6,6 +6,7 @@ quadrature of the exact solution. (`_any_member` and `_reads_any` are tested in
 test_status.py; the whole route against scipy and closed forms in test_exact.py.)"""
 
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -14,7 +15,7 @@ import pytest
 import scipy.linalg
 
 import jaxdamper as jd
-from jaxdamper._model import FREE, RIGHT, linear_model
+from jaxdamper._model import FREE, LEFT, RIGHT, linear_model
 from jaxdamper._routes.exact._kernels import (
     _derivative_rows,
     _hermite_coeffs,
@@ -361,3 +362,40 @@ def test_search_reads_the_replay_tables_as_its_own_grid():
     assert int(own.n_events) == 42 and not bool(own.overflow)
     for a, b in zip(own, shared):
         np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
+
+
+@pytest.mark.parametrize("scene_file", ["reference.json", "reference_clamped.json"])
+def test_contact_scan_of_guard_0_alone_is_the_scan_of_both(scene_file):
+    """In a contact regime guard 1 is never valid, so a lone trajectory's search scans guard 0
+    alone there (`_scan_block(..., guards=1)`): the block's verdict, its first flagged interval
+    (guard 0's values and both flags; guard 1's values are read only where it is flagged) and
+    its end are bit for bit those of the scan of both guards, from contact states that leave
+    within the block and that stay (both walls; one guard piece and, clamped, two; at a switch
+    and not)."""
+    from jaxdamper._routes.exact._search import _scan_block, _search_consts
+
+    scene = jd.io.load_scene(Path(__file__).parents[1] / "experiments" / "scenes" / scene_file)
+    model = linear_model(scene)
+    consts = _search_consts(model, scene, scene.t1, n_grid=32, block=8)
+    scan = jax.jit(_scan_block, static_argnames=("graze_margin", "guards"))
+    h = float(model.z0[4])  # the constant state: half the clearance
+    rng = np.random.default_rng(7)
+    found_any = stayed_any = False
+    for r, s in ((RIGHT, 1.0), (LEFT, -1.0)):
+        for _ in range(12):
+            z = np.asarray(model.z0).copy()
+            z[0], z[1] = rng.normal(0.0, 0.5 * h), rng.normal(0.0, 1.0)
+            z[2] = z[0] + s * h * (1.0 + rng.uniform(0.0, 1e-2))  # penetrating by up to 1%
+            z[3] = z[1] + s * rng.normal(0.0, 0.5)  # entering or leaving
+            first = bool(rng.integers(2))
+            both = scan(consts, r, 0.1, jnp.asarray(z), first, graze_margin=1e-2, guards=2)
+            one = scan(consts, r, 0.1, jnp.asarray(z), first, graze_margin=1e-2, guards=1)
+            (f2, iv2, t2, z2), (f1, iv1, t1, z1) = both, one
+            for x, y in [(f2, f1), (t2, t1), (z2, z1), (iv2.flag, iv1.flag)] + [
+                    (getattr(iv2, k), getattr(iv1, k)) for k in ("z", "t", "t_end", "z_end")] + [
+                    (getattr(iv2, k)[0], getattr(iv1, k)[0]) for k in ("a", "b", "da", "db", "kind")]:
+                np.testing.assert_array_equal(np.asarray(y), np.asarray(x))
+            assert not bool(iv2.flag[1])
+            found_any |= bool(both[0])
+            stayed_any |= not bool(both[0])
+    assert found_any and stayed_any  # the states cover both outcomes

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._linalg import expm, mv
-from ..._model import LinearModel, initial_regime
+from ..._model import FREE, LinearModel, initial_regime
 from ._kernels import (
     _derivative_rows,
     _hermite_coeffs,
@@ -248,17 +248,19 @@ class _Interval(NamedTuple):
     z_end: jnp.ndarray  # (n,) grid state at its end
 
 
-def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin):
+def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin, guards=2):
     """The block of grid states from zc (at time tc, in regime r): whether an interval is
     flagged, the first flagged one (`_Interval`), and the block's end time and state. `first`:
-    tc is a switch (or t = 0), so the first interval also tests leaving the regime at once."""
+    tc is a switch (or t = 0), so the first interval also tests leaving the regime at once.
+    `guards`: 2, or 1 to test guard 0 alone (a contact regime, where guard 1 is never valid:
+    `_model.base.assemble`); the interval then reads guard 1 as not flagged."""
     model, t1 = consts.model, consts.t1
     dt = _take(consts.dts, r)
     K = consts.P.shape[1] - 1
     ks = np.arange(K + 1, dtype=np.float64)
     Z = mv(_take(consts.P, r), zc)  # (K+1, n)
     tk = tc + ks * dt
-    ell, dell, ddell = _guard_values(_take(consts.GD, r), _take(model.sign, r), Z)
+    ell, dell, ddell = _guard_values(_take(consts.GD, r)[:guards], _take(model.sign, r)[:guards], Z)
     a, b = ell[:-1], ell[1:]
     da, db = dell[:-1], dell[1:]
     curv = jnp.maximum(jnp.abs(ddell[:-1]), jnp.abs(ddell[1:]))
@@ -269,7 +271,7 @@ def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin):
     immediate = is0 & (a <= 0) & ((da < 0) | ((da == 0) & (ddell[:-1] < 0)))
     excursion = is0 & (a <= 0) & (da > 0) & (b <= 0)
     kind = jnp.where(immediate, _LEAVING, jnp.where(excursion, _EXCURSION, jnp.where(cross, _CROSSING, _GRAZE)))
-    flag = (cross | graze | immediate | excursion) & _take(model.valid, r)[None, :]
+    flag = (cross | graze | immediate | excursion) & _take(model.valid, r)[None, :guards]
     flag = flag & (tk[:-1, None] < t1)
     # the first flagged interval as a min-reduction (XLA:CPU's argmax, a reduction over
     # (value, index) pairs, cost 0.2 ms an iteration in a 1000-member sweep, a sixth of the search)
@@ -279,8 +281,10 @@ def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin):
     # the interval's values as one array, sliced once and materialised (`_materialized`; they
     # are read only where an interval is flagged): read field by field, XLA:CPU recomputed the
     # block's flags inside each of a dozen consumers (performance page, item 13)
-    F = jnp.stack([a, b, da, db, kind.astype(a.dtype), flag.astype(a.dtype)], axis=1)  # (K, 6, 2)
+    F = jnp.stack([a, b, da, db, kind.astype(a.dtype), flag.astype(a.dtype)], axis=1)  # (K, 6, guards)
     Fk = _materialized(_take(F, k), found)
+    if guards == 1:  # guard 1: zeros, not flagged
+        Fk = jnp.concatenate([Fk, jnp.zeros_like(Fk)], axis=1)
     iv = _Interval(z=_take(Z, k), a=Fk[0], b=Fk[1], da=Fk[2], db=Fk[3], kind=Fk[4].astype(kind.dtype),
                    flag=Fk[5] > 0.5, t=_take(tk, k), t_end=_take(tk, k + 1), z_end=_take(Z, k + 1))
     return found, iv, tk[K], Z[K]
@@ -312,7 +316,13 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     E = c.T.shape[0]
     go = _active(c, events)
     r = c.r
-    found, iv, t_end, z_end = _scan_block(consts, r, c.t, c.z, c.first, graze_margin)
+    # a lone trajectory scans guard 0 alone in a contact regime (the other is never valid there),
+    # which took scene 1's search from 145 to 123 us a member (performance page, item 14)
+    scan = functools.partial(_scan_block, consts, r, graze_margin=graze_margin)
+    if batched:
+        found, iv, t_end, z_end = scan(c.t, c.z, c.first)
+    else:
+        found, iv, t_end, z_end = jax.lax.cond(r == FREE, scan, functools.partial(scan, guards=1), c.t, c.z, c.first)
     found = found & go
 
     def skip(r, iv, held):
@@ -376,13 +386,9 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     )
 
 
-def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float,
-           grid=None) -> Found:
-    """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
-    `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments. `grid`:
-    the grid propagators (3, block+1, n, n) and Taylor tables (3, 13, n, n) where the caller
-    has them (the replay's tables hold both when n_grid is theirs: `Exact.run`), else None."""
-    E = _buffer_size(events)
+def _search_consts(model: LinearModel, scene, t1, *, n_grid: int, block: int, grid=None) -> _SearchConsts:
+    """What the search's loop reads (`_SearchConsts`): the grid steps, propagators and Taylor
+    tables (`grid`, see `search`), and the guards' polynomial rows."""
     dts = _grid_steps(model, scene, n_grid)
     # Taylor tables, once per trajectory: TP[r, j] = A_r^j / j!, and the guard pieces'
     # polynomial rows GC[r, g, p, j] = piece_{r,g,p} A_r^j / j!, so that within a search
@@ -397,6 +403,17 @@ def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: in
     pieces = model.pieces if model.clamped else model.pieces[:, :, :1]
     GC = jnp.sum(pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, P, 13, n)
     GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
+    return _SearchConsts(model, dts, P, TP, GC, GD, t1)
+
+
+def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float,
+           grid=None) -> Found:
+    """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
+    `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments. `grid`:
+    the grid propagators (3, block+1, n, n) and Taylor tables (3, 13, n, n) where the caller
+    has them (the replay's tables hold both when n_grid is theirs: `Exact.run`), else None."""
+    E = _buffer_size(events)
+    consts = _search_consts(model, scene, t1, n_grid=n_grid, block=block, grid=grid)
 
     def make_step(consts: _SearchConsts, batched: bool = False):
         """The loop's body and condition over `consts` (which an outer vmap may batch: see
@@ -421,6 +438,6 @@ def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: in
         Pc=jnp.zeros((E,), dtype=jnp.int64),
         Zs=jnp.zeros((E, model.n)),
     )
-    out = _event_loop(make_step, _SearchConsts(model, dts, P, TP, GC, GD, t1), init)
+    out = _event_loop(make_step, consts, init)
     overflow = ~out.done
     return Found(r0=r0, T=out.T, Gd=out.Gd, Pc=out.Pc, Zs=out.Zs, n_events=out.i, overflow=overflow)
