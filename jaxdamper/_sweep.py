@@ -54,6 +54,8 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
     (default `jax.devices()`: every device of every process once `jax.distributed` is
     initialised) by a one-axis `Mesh`, padded to a multiple of the device count, and evaluated
     in one jitted program (see `vectorize`); with `grad=True` it returns `(values, gradients)`.
+    The members are dealt to the devices in turn (member i to device i mod k), so that work
+    that varies along the sweep is shared evenly; the results come back in the members' order.
 
     With `throw=False` (for an `fn` from `objective_fn`, which carries `fn.with_status`) a member
     whose solve fails does not abort the batch: its value (and gradient) is NaN, and the call
@@ -105,15 +107,21 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
         from tqdm.auto import tqdm
 
         bar = tqdm(total=n, desc="sweep", unit="member", leave=False)
+    # members are dealt to the devices in turn (device j gets members j, j + k, ...), not in
+    # contiguous blocks: a sweep's work often varies smoothly along it (scene 1's switches fall
+    # from 180 to 112 a member over [0.5 d, 1.5 d]), and contiguous halves left one of two
+    # devices a third more work than the other
+    deal = np.arange(size).reshape(size // k, k).T.reshape(-1)  # position -> member
+    undeal = np.argsort(deal)
     parts = []
     for s0 in starts:
         piece = {name: a[s0:s0 + size] for name, a in arrays.items()}
         m = next(iter(piece.values())).shape[0]
-        batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], size - m)])), sharding)
+        batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], size - m)])[deal]), sharding)
                  for name, a in piece.items()}
         out = compiled(batch)
         sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
-        parts.append(jax.tree_util.tree_map(lambda x, m=m: x[:m], out))
+        parts.append(jax.tree_util.tree_map(lambda x, m=m: x[undeal[:m]] if k > 1 else x[:m], out))
         if bar is not None:
             bar.update(m)
     if bar is not None:
