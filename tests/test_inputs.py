@@ -267,3 +267,19 @@ def test_one_declared_range_for_constructor_and_scene_file(key):
             else:
                 ref = jd.io.reference_scene()
                 jd.Scene(ref.structure, ref.damper, ref.initial, value)
+
+
+def test_bench_sweep_ratios_are_per_trajectory_against_the_scipy_baseline():
+    """`bench.sweep_ratios`: a sweep's trajectories per second against the tuned scipy
+    baseline's milliseconds for one trajectory (5000/s is 0.2 ms a trajectory; against 300 ms,
+    1500x), on every forward sweep present and on no other entry; without a baseline, nothing."""
+    from jaxdamper.paper.bench import sweep_ratios
+
+    t = {"exact_vs_fastest_scipy_at_rms_err_1e-10": {"scipy_ms": 300.0},
+         "sweep": {"trajectories_per_s": 5000.0}, "sweep_sharded": {"trajectories_per_s": 10000.0},
+         "sweep_grad": {"trajectories_per_s": 500.0}}
+    out = sweep_ratios(t)
+    assert out["sweep"]["per_trajectory_vs_scipy"] == {"ratio": 1500.0, "scipy_ms": 300.0, "target": 1000}
+    assert out["sweep_sharded"]["per_trajectory_vs_scipy"]["ratio"] == 3000.0
+    assert "per_trajectory_vs_scipy" not in out["sweep_grad"]
+    assert "per_trajectory_vs_scipy" not in sweep_ratios({"sweep": {"trajectories_per_s": 1.0}})["sweep"]

@@ -462,7 +462,20 @@ def measure_targets(records, quick, log, tiny=False, exact_fn=None):
                                          compile_forward_s=cf, compile_grad_s=cg,
                                          timing=f"interleaved, {calls} calls each; minimum (ratio_median beside it)",
                                          target=4 if label == "exact" else 6)
-    return _log_targets(t, log)
+    return _log_targets(sweep_ratios(t), log)
+
+
+def sweep_ratios(t):
+    """Each forward sweep's time per trajectory against scipy's tuned baseline for one
+    trajectory at the 1e-10 bar (the exact target's `scipy_ms`, its minimum, timed earlier in
+    the same process): issue 16's ratio target of 1000x, added to `t`'s sweep entries as
+    `per_trajectory_vs_scipy` (`t` as `measure_targets` builds it or as bench_targets.json holds it)."""
+    base = t.get("exact_vs_fastest_scipy_at_rms_err_1e-10", {}).get("scipy_ms")
+    for key in ("sweep", "sweep_vmap", "sweep_sharded"):
+        if base is not None and key in t:
+            t[key]["per_trajectory_vs_scipy"] = dict(ratio=base * t[key]["trajectories_per_s"] / 1e3,
+                                                     scipy_ms=base, target=1000)
+    return t
 
 
 def exact_vs_tuned_scipy(sc, best, bar, log, exact_fn=None, looser=None, rounds=5):
