@@ -121,7 +121,11 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
                  for name, a in piece.items()}
         out = compiled(batch)
         sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
-        parts.append(jax.tree_util.tree_map(lambda x, m=m: x[undeal[:m]] if k > 1 else x[:m], out))
+        # (over several devices, back in the members' order on the host: a gather of a sharded
+        # array is a program with a cross-device all-reduce, which XLA:CPU's in-process
+        # communicator timed out on behind the next chunks, aborting a 10^5-member sweep)
+        parts.append(jax.tree_util.tree_map(lambda x, m=m: jnp.asarray(np.asarray(x)[undeal[:m]]) if k > 1 else x[:m],
+                                            out))
         if bar is not None:
             bar.update(m)
     if bar is not None:

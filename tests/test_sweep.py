@@ -13,8 +13,10 @@ d = np.linspace(0.5, 1.5, 7) * float(sc.damper.d)   # 7: padded to 8 for two dev
 v, g = jd.sweep(f, {"d": d}, grad=True)
 s = jd.sweep.last_sharding
 loop = [float(f({"d": x})) for x in d]
+vc = jd.sweep(f, {"d": d}, chunk=2)   # four chunks of two, one member to each device
 print(json.dumps({"devices": len(jax.devices()), "spec": str(s.spec), "mesh": dict(s.mesh.shape),
                   "n": int(v.shape[0]), "err": float(np.max(np.abs(np.asarray(v) - loop))),
+                  "err_chunked": float(np.max(np.abs(np.asarray(vc) - loop))),
                   "grad_finite": bool(np.all(np.isfinite(np.asarray(g["d"]))))}))
 """
 
@@ -26,8 +28,9 @@ def test_sweep_shards_over_two_cpu_devices():
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["devices"] == 2 and out["mesh"] == {"batch": 2} and "batch" in out["spec"]
     assert out["n"] == 7 and out["grad_finite"]
-    # the same trajectories, batched or one by one: agreement to round-off
-    assert out["err"] < 1e-14
+    # the same trajectories, batched or one by one, whole or in chunks (members dealt to the
+    # devices in turn and returned in their order): agreement to round-off
+    assert out["err"] < 1e-14 and out["err_chunked"] < 1e-14
 
 
 def test_vectorize_changes_how_members_run_not_what_they_give():
