@@ -1,6 +1,6 @@
 """Memory and time of large clearance sweeps, with and without chunks (issue 16, item 6).
 
-    python experiments/sweep_memory.py [--quick] [--out experiments/results]   # sweep_memory.{json,png}
+    python experiments/sweep_memory.py [--quick] [--plot-only] [--out experiments/results]   # sweep_memory.{json,png}
 
 Each case runs in a fresh process (so that its peak resident memory is its own): `jd.sweep`
 of the reference scene's RMS over N clearances in [0.5 d, 1.5 d], over the process's CPU
@@ -18,7 +18,7 @@ import os
 import subprocess
 import sys
 
-from _common import parser, pyplot, save_figure, save_json
+from _common import load_json, parser, pyplot, save_figure, save_json
 
 CHILD = r"""
 import json, resource, sys, time
@@ -55,18 +55,28 @@ def case(n, chunk, devices):
     return rec
 
 
+_BOUND_GB = 4.0  # issue 16's bound for a 10^5-member sweep
+
+
 def main(out, quick):
     cases = [(1000, None, 1), (4000, None, 1), (4000, 1000, 1), (20000, 4096, 2)]
     if not quick:
         cases += [(16000, None, 1), (100000, 4096, 2)]
     records = [case(*c) for c in cases]
     save_json(out, "sweep_memory.json", {"scene": "reference (scene 1), RMS of x1, 20 periods", "cases": records})
+    plot(records, out)
+
+
+def plot(records, out):
+    """Peak memory against members, from zero, beside the 4 GB bound."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for chunked, marker in ((False, "o"), (True, "s")):
         rs = [r for r in records if (r["chunk"] is not None) == chunked]
         ax.plot([r["n"] for r in rs], [r["peak_rss_mb"] / 1024 for r in rs], marker, ls="-",
                 label="chunks of " + ", ".join(sorted({str(r["chunk"]) for r in rs})) if chunked else "one batch")
+    ax.axhline(_BOUND_GB, color="k", ls=":", lw=1, label="the 4 GB bound")
+    ax.set_ylim(0, 1.1 * max(_BOUND_GB, max(r["peak_rss_mb"] / 1024 for r in records)))
     ax.set_xscale("log")
     ax.set_xlabel("members")
     ax.set_ylabel("peak resident memory [GB]")
@@ -77,5 +87,8 @@ def main(out, quick):
 
 
 if __name__ == "__main__":
-    a = parser(__doc__).parse_args()
-    main(a.out, a.quick)
+    a = parser(__doc__, plot_only=True).parse_args()
+    if a.plot_only:
+        plot(load_json(a.out, "sweep_memory.json")["cases"], a.out)
+    else:
+        main(a.out, a.quick)

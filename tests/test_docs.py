@@ -75,6 +75,6 @@ def test_api_reference_documents_every_public_name(site):
 
 def test_performance_page_embeds_the_committed_charts(site):
     html = (site / "performance" / "index.html").read_text()
-    for chart in ["work_precision", "scaling", "stability_map", "compile_time"]:
+    for chart in ["work_precision", "scaling", "stability_map", "compile_time", "sweep_memory"]:
         assert f"{chart}.png" in html, chart
         assert (site / "results" / f"{chart}.png").is_file(), chart
