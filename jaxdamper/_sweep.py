@@ -41,6 +41,14 @@ def _compiled(fn, grad, devices, vectorize):
     return jax.jit(local, out_shardings=NamedSharding(mesh, spec))
 
 
+def _in_order(x, index):
+    """`x[index]` for a sweep's result `x` sharded over several devices: on the host where this
+    process holds all of it (see `sweep`), else (several hosts) as a jax gather."""
+    if getattr(x, "is_fully_addressable", True):
+        return jnp.asarray(np.asarray(x)[index])
+    return x[index]
+
+
 def _default_vectorize(devices):
     """Members evaluated at once on a device (see `sweep`): one at a time on CPUs, all at once
     elsewhere."""
@@ -124,8 +132,7 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
         # (over several devices, back in the members' order on the host: a gather of a sharded
         # array is a program with a cross-device all-reduce, which XLA:CPU's in-process
         # communicator timed out on behind the next chunks, aborting a 10^5-member sweep)
-        parts.append(jax.tree_util.tree_map(lambda x, m=m: jnp.asarray(np.asarray(x)[undeal[:m]]) if k > 1 else x[:m],
-                                            out))
+        parts.append(jax.tree_util.tree_map(lambda x, m=m: _in_order(x, undeal[:m]) if k > 1 else x[:m], out))
         if bar is not None:
             bar.update(m)
     if bar is not None:
