@@ -66,10 +66,11 @@ def _forms(model: LinearModel):
     RMS objective integrates x1^2 alone (see the performance page for what that saves)."""
     a = jnp.zeros_like(model.c_v1).at[V2].set(1.0) - model.c_v1  # relative velocity
     Pext = model.P_ext if model.forced else jnp.zeros_like(model.Q_diss)
-    base = [jnp.outer(model.c_x1, model.c_x1), jnp.outer(model.c_tip, model.c_tip), 0.5 * model.Q_energy,
-            model.Q_diss, model.m * model.c1_over_m * jnp.outer(a, a), 0.5 * (Pext + Pext.T)]
+    base = [None, None, 0.5 * model.Q_energy, model.Q_diss, model.m * model.c1_over_m * jnp.outer(a, a),
+            0.5 * (Pext + Pext.T)]
     regimes = jnp.ones((3, 1, 1))
-    Q = {name: q[None] * regimes for name, q in zip(_FORMS, base)}
+    Q = {name: q[None] * regimes for name, q in zip(_FORMS, base) if q is not None}
+    Q.update({name: c[:, :, None] * c[:, None, :] for name, c in _rank_one(model).items()})  # (c . z)^2
     Q["d_contact"] = Q["d_contact"] * jnp.asarray([0.0, 1.0, 1.0])[:, None, None]  # free flight: none
     return Q
 
@@ -79,7 +80,7 @@ _RANK_ONE = ("x1sq", "tipsq")  # the forms that are squares of one linear form, 
 
 def _rank_one(model: LinearModel):
     """The rank-one forms' vectors, name -> (3, n) per regime: x1^2 = (c_x1 . z)^2 and
-    tip^2 = (c_tip . z)^2 (`_forms` builds the same forms as outer products)."""
+    tip^2 = (c_tip . z)^2 (`_forms` builds those forms from them, as outer products)."""
     regimes = jnp.ones((3, 1))
     return {"x1sq": model.c_x1[None] * regimes, "tipsq": model.c_tip[None] * regimes}
 
