@@ -27,18 +27,33 @@ except ImportError:  # older jax
 def _compiled(fn, grad, devices, vectorize):
     """One jitted, sharded program per (fn, grad, devices, vectorize): a fresh `jax.jit` at
     every call would trace and compile again every time (a 1000-clearance sweep: 12 s a call
-    instead of 5)."""
+    instead of 5). Its arguments are the members' parameters (sharded) and the parameters
+    shared by every member (replicated; see `sweep`)."""
     mesh = Mesh(np.asarray(devices), ("batch",))
     spec = PartitionSpec("batch")
-    inner = jax.value_and_grad(fn, has_aux=isinstance(fn, _StatusFn)) if grad else fn
-    if vectorize is None:
-        per_device = jax.vmap(inner)
-    else:  # (1: no batch_size, which would vmap each member alone; a lone call compiles its branches)
-        per_device = functools.partial(jax.lax.map, inner, batch_size=None if vectorize == 1 else vectorize)
+    vg = jax.value_and_grad(fn, has_aux=isinstance(fn, _StatusFn)) if grad else fn
+
+    def per_device(batch, shared):
+        inner = lambda p: vg({**p, **shared})  # noqa: E731 (the gradient includes the shared names)
+        if vectorize is None:
+            return jax.vmap(inner)(batch)
+        # (1: no batch_size, which would vmap each member alone; a lone call compiles its branches)
+        return jax.lax.map(inner, batch, batch_size=None if vectorize == 1 else vectorize)
+
     # shard_map, not a sharded jit of the vmap: each device runs its own members, its while
     # loops (the exact route's event search) to its own end, with no collective per iteration
-    local = _shard_map(per_device, mesh=mesh, in_specs=(spec,), out_specs=spec)
+    local = _shard_map(per_device, mesh=mesh, in_specs=(spec, PartitionSpec()), out_specs=spec)
     return jax.jit(local, out_shardings=NamedSharding(mesh, spec))
+
+
+def _shared_names(arrays):
+    """The parameters whose value is the same for every member (all but one where every one
+    is): `sweep` passes them once, as values shared by the members, not once per member, so
+    that what depends on them alone is computed once (XLA hoists it out of the members' loop)."""
+    same = [name for name, a in arrays.items() if np.all(a == a[0])]
+    if len(same) == len(arrays):
+        same = same[1:]
+    return tuple(same)
 
 
 def _in_order(x, index):
@@ -64,6 +79,10 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
     in one jitted program (see `vectorize`); with `grad=True` it returns `(values, gradients)`.
     The members are dealt to the devices in turn (member i to device i mod k), so that work
     that varies along the sweep is shared evenly; the results come back in the members' order.
+    A parameter with the same value for every member is passed once, replicated, and what
+    depends on it alone is computed once for the whole batch (scene 1's value and gradient in
+    (d, zeta1, x20) over 400 clearances at one zeta1 and x20: the exact route's tables and
+    their Jacobian; performance page, item 15); its gradient still comes back per member.
 
     With `throw=False` (for an `fn` from `objective_fn`, which carries `fn.with_status`) a member
     whose solve fails does not abort the batch: its value (and gradient) is NaN, and the call
@@ -109,6 +128,9 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
     size += (-size) % k  # every chunk a multiple of the device count
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     compiled = _compiled(fn, grad, tuple(devices), vectorize)
+    names = _shared_names(arrays)
+    shared = {name: jnp.asarray(arrays[name][0]) for name in names}
+    arrays = {name: a for name, a in arrays.items() if name not in names}
     starts = range(0, n, size)
     bar = None
     if progress and len(starts) > 1:
@@ -127,7 +149,7 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
         m = next(iter(piece.values())).shape[0]
         batch = {name: jax.device_put(jnp.asarray(np.concatenate([a, np.repeat(a[-1:], size - m)])[deal]), sharding)
                  for name, a in piece.items()}
-        out = compiled(batch)
+        out = compiled(batch, shared)
         sweep.last_sharding = jax.tree_util.tree_leaves(out)[0].sharding  # for tests and the curious
         # (over several devices, back in the members' order on the host: a gather of a sharded
         # array is a program with a cross-device all-reduce, which XLA:CPU's in-process

@@ -63,8 +63,36 @@ def test_vectorize_changes_how_members_run_not_what_they_give():
     from jaxdamper._sweep import _compiled
 
     def loops_over_members(vec):
-        jaxpr = jax.make_jaxpr(_compiled(f, False, tuple(jax.devices()), vec))({"d": jnp.asarray(d)}).jaxpr
+        jaxpr = jax.make_jaxpr(_compiled(f, False, tuple(jax.devices()), vec))({"d": jnp.asarray(d)}, {}).jaxpr
         (smap,) = [e for e in jaxpr.eqns[0].params["jaxpr"].eqns if e.primitive.name == "shard_map"]
         return [e.params["length"] for e in smap.params["jaxpr"].eqns if e.primitive.name == "scan"]
 
     assert loops_over_members(1) == [5] and loops_over_members(2) == [2] and loops_over_members(None) == []
+
+
+def test_parameters_shared_by_every_member_are_passed_once():
+    """A parameter with one value for every member is passed once, replicated, not once per
+    member (so that XLA computes what depends on it alone once: the exact route's tables and
+    their forward-mode Jacobian), and its gradient still comes back per member. Against a lone
+    value_and_grad per member: values to 1e-13 relative, gradients to 1e-9 (the bounds of
+    `test_vectorize_changes_how_members_run_not_what_they_give`: another compilation of the
+    same arithmetic)."""
+    import jax
+    import numpy as np
+
+    import jaxdamper as jd
+    from jaxdamper._sweep import _shared_names
+
+    assert _shared_names({"d": np.arange(3.0), "zeta1": np.full(3, 0.1)}) == ("zeta1",)
+    assert _shared_names({"d": np.full(3, 1.0), "x20": np.full(3, 0.0)}) == ("x20",)  # one stays a batch
+    sc = jd.io.reference_scene(t1=2.0)
+    f = jd.objective_fn(sc, "rms")
+    d = np.linspace(0.8, 1.2, 3) * float(sc.damper.d)
+    z = np.full(3, float(sc.damper.contact.zeta1))
+    v, g = jd.sweep(f, {"d": d, "zeta1": z}, grad=True)
+    vg = jax.jit(jax.value_and_grad(f))
+    for i in range(3):
+        ref_v, ref_g = vg({"d": d[i], "zeta1": z[i]})
+        np.testing.assert_allclose(float(v[i]), float(ref_v), rtol=1e-13)
+        for name in ("d", "zeta1"):
+            np.testing.assert_allclose(float(g[name][i]), float(ref_g[name]), rtol=1e-9)

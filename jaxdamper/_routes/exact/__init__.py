@@ -16,6 +16,9 @@ each its own module, downhill from the interface:
   time, checks its states against the search's, and integrates the quadratic forms.
 - `_tables`: the per-trajectory propagator and integral tables the replay reads (base-32
   digits of a segment's length, a Taylor remainder, Van Loan integrals).
+- `_forward`: the tables' derivative by forward mode in the few parameters that reach them,
+  whichever mode differentiates the route (`forward_jacobian`), and the jaxpr walk that tells
+  which inputs a function reads (`needed_inputs`).
 - `_kernels`: numerical kernels free of the model (indexing, polynomials, Newton, Hermite
   minima, matrix powers, the batching helper), unit-tested in `tests/test_exact_kernels.py`.
 

@@ -28,9 +28,10 @@ import jax
 import jax.numpy as jnp
 
 from ..._linalg import mv
-from ..._model import FREE, LEFT, RIGHT, V1, V2, LinearModel, mechanical_energy
+from ..._model import FREE, LEFT, RIGHT, V1, V2, LinearModel, linear_model, mechanical_energy
 from ..._results import RESULTS, record
 from ..._trajectory import EnergyAccount, Impacts, Trajectory
+from ._forward import forward_jacobian
 from ._kernels import _any_member, _take
 from ._search import _CHUNK, Found, _grid_steps
 from ._tables import (
@@ -44,6 +45,7 @@ from ._tables import (
     _loop_tangents,
     _quad,
     _replay_tables,
+    _table_inputs,
     _segment,
     _unstack,
     _Tables,
@@ -171,10 +173,17 @@ def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switc
     return jax.lax.cond(_any_member(ev.valid[0]), run, skip, carry)
 
 
-def tables(model: LinearModel, scene, *, levels: int, stacked: bool = False, forms=_FORMS) -> _Tables:
-    """The replay's tables for `model` (`_tables._replay_tables` at the replay's step), with
-    `levels` levels; `stacked`: the integrals' forms as one group; `forms`: the forms integrated."""
-    return _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), levels, stacked, forms)
+def tables(scene, *, levels: int, stacked: bool = False, forms=_FORMS) -> _Tables:
+    """The replay's tables for the scene's model (`_tables._replay_tables` at the replay's
+    step), with `levels` levels; `stacked`: the integrals' forms as one group; `forms`: the
+    forms integrated. Their derivative in the scene's parameters is taken by forward mode
+    (`_forward.forward_jacobian`)."""
+
+    def build(scene):
+        model = linear_model(scene)
+        return _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), levels, stacked, forms)
+
+    return forward_jacobian(build, scene, probe=lambda s: _table_inputs(linear_model(s)))
 
 
 def replay(model: LinearModel, ts, t1, found: Found, tb: _Tables, *, throw: bool, result):

@@ -10,7 +10,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.extend.core import Literal
 
 from ..._contact import KelvinVoigt
 from ..._model import FREE, RIGHT, linear_model
@@ -18,6 +17,7 @@ from ..._model.base import unsupported
 from ..._results import RESULTS, record
 from ..._trajectory import EnergyAccount, Impacts, Trajectory
 from ..base import AbstractRoute
+from ._forward import needed_inputs
 from ._kernels import _no_tangents
 from ._replay import replay, tables
 from ._search import _DEFAULT_EVENTS, Found, _buffer_size, _grid_steps, search
@@ -132,7 +132,7 @@ class Exact(AbstractRoute):
         E = _buffer_size(self.events)
         if self.linear and not isinstance(scene.damper.contact, KelvinVoigt):
             raise ValueError("Exact(linear=True) needs d = 0 and the unclamped KelvinVoigt law.")
-        tb = tables(model, scene, levels=self.table_levels, stacked=self.stack_forms,
+        tb = tables(scene, levels=self.table_levels, stacked=self.stack_forms,
                     forms=_FORMS if self.forms is None else self.forms)
         if self.linear:
             t1 = eqx.error_if(t1, scene.damper.d != 0, "Exact(linear=True) needs d = 0.")
@@ -179,22 +179,11 @@ def _min_step(scene):
 _min_step_jit = eqx.filter_jit(_min_step)
 
 
-def _needed_inputs(jaxpr) -> list[bool]:
-    """Which of `jaxpr`'s inputs its outputs (or an effect, such as a runtime check) depend on:
-    a backward walk that marks every input of an equation with a marked output, so a value
-    selected away by `where` still counts as read (the answer errs towards True)."""
-    need = {v for v in jaxpr.outvars if not isinstance(v, Literal)}
-    for eqn in reversed(jaxpr.eqns):
-        if eqn.effects or any(not isinstance(v, Literal) and v in need for v in eqn.outvars):
-            need.update(v for v in eqn.invars if not isinstance(v, Literal))
-    return [v in need for v in jaxpr.invars]
-
-
 def _reads_any(fn, treedef, leaves, which) -> bool:
     """Whether `fn(tree)` (tree = `treedef` of `leaves`) reads any of the leaves flagged in
-    `which` (`_needed_inputs` of its jaxpr)."""
+    `which` (`_forward.needed_inputs` of its jaxpr)."""
     closed = jax.make_jaxpr(lambda *xs: fn(jax.tree_util.tree_unflatten(treedef, xs)))(*leaves)
-    return any(n and w for n, w in zip(_needed_inputs(closed.jaxpr), which))
+    return any(n and w for n, w in zip(needed_inputs(closed.jaxpr), which))
 
 
 def _form_fields(traj):
@@ -207,7 +196,7 @@ def _form_fields(traj):
 def forms_read(metric) -> tuple[str, ...] | None:
     """The quadratic forms (names in `FORMS`) whose `Trajectory` fields `metric` (a function of
     a trajectory to an array) reads: its jaxpr on a stand-in trajectory (two save times, eight
-    impact slots, every leaf an input), walked by `_needed_inputs`. None where the metric does
+    impact slots, every leaf an input), walked by `_forward.needed_inputs`. None where the metric does
     not trace on the stand-in (then every form is integrated)."""
     two, eight = (lambda: jnp.ones(2)), (lambda: jnp.ones(8))
     traj = Trajectory(
@@ -223,7 +212,7 @@ def forms_read(metric) -> tuple[str, ...] | None:
         closed = jax.make_jaxpr(lambda *xs: metric(jax.tree_util.tree_unflatten(treedef, xs)))(*leaves)
     except Exception:  # noqa: BLE001 (a metric that needs a real trajectory: integrate everything)
         return None
-    needed = {id(x) for x, n in zip(leaves, _needed_inputs(closed.jaxpr)) if n}
+    needed = {id(x) for x, n in zip(leaves, needed_inputs(closed.jaxpr)) if n}
     fields = _form_fields(traj)
     return tuple(name for name in _FORMS if any(id(x) in needed for x in fields[name]))
 
