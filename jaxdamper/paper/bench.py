@@ -43,6 +43,7 @@ import numpy as np
 
 import jaxdamper as jd
 from jaxdamper._contact import unclamped
+from jaxdamper._sweep import _shared_names
 
 def scene_dicts() -> dict:
     """The benchmark scenes as scene-file dicts (experiments/scenes/ holds the same files)."""
@@ -425,6 +426,8 @@ def measure_targets(records, quick, log, tiny=False, exact_fn=None):
         # the gradient sweep: value and gradient with respect to (d, zeta1, x20) per member
         t["sweep_grad"] = dict(sweep_throughput(n, grad=True), target=2_500)
         t["sweep_grad_vmap"] = dict(sweep_throughput(n, grad=True, vectorize=None), target=2_500)
+        # zeta1 and x20 varied along the sweep too, so that no member's work is shared
+        t["sweep_grad_varied"] = dict(sweep_throughput(n, grad=True, shared=False), target=2_500)
         if cores > 1:
             t["sweep_grad_sharded"] = dict(sweep_throughput_child(n, cores, grad=True), target=2_500)
     # gradient cost ratio, exact and hybrid
@@ -515,21 +518,24 @@ def exact_vs_tuned_scipy(sc, best, bar, log, exact_fn=None, looser=None, rounds=
     return out
 
 
-def sweep_throughput(n, sharded=False, grad=False, vectorize="auto"):
+def sweep_throughput(n, sharded=False, grad=False, vectorize="auto", shared=True):
     """Trajectories per second of an n-clearance sweep of scene 1 on the exact route (RMS
     objective) by `jd.sweep`: on one device, or over every local device (`sharded`). `grad`:
     each member's value and gradient with respect to (d, zeta1, x20), zeta1 and x20 at the
-    scene's values. `vectorize`: `jd.sweep`'s (the default runs a CPU's members one at a time;
-    None, one vmap per device)."""
+    scene's values (`shared`: the same for every member, which `jd.sweep` passes once; else
+    varied from 0.9 to 1.1 times them along the sweep). `vectorize`: `jd.sweep`'s (the default
+    runs a CPU's members one at a time; None, one vmap per device)."""
     sc = jd.io.reference_scene()
     params = {"d": np.linspace(0.5, 1.5, n) * float(sc.damper.d)}
     if grad:
-        params.update({k: np.full(n, float(v)) for k, v in jd.get_params(sc, ["zeta1", "x20"]).items()})
+        scale = np.ones(n) if shared else np.linspace(0.9, 1.1, n)
+        params.update({k: scale * float(v) for k, v in jd.get_params(sc, ["zeta1", "x20"]).items()})
     f = jd.objective_fn(sc, "rms", jd.Exact(max_events=256))
     devices = jax.devices() if sharded else jax.devices()[:1]
     run = lambda: jax.block_until_ready(jd.sweep(f, params, grad=grad, devices=devices, vectorize=vectorize))  # noqa: E731
     _, tsw, csw = time_it(run, 3)
     return dict(n=n, devices=len(devices), grad=sorted(params) if grad else None,
+                shared=sorted(_shared_names(params)) if grad else None,
                 vectorize=vectorize, seconds=tsw, trajectories_per_s=n / tsw, compile_s=csw)
 
 
