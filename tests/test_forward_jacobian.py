@@ -74,17 +74,9 @@ def test_forward_mode_vmap_and_the_fallback_agree(monkeypatch):
         np.testing.assert_allclose(np.asarray(got[n]), np.asarray(want[n]), rtol=1e-13, atol=1e-15)
 
 
-def test_probe_sets_the_directions_and_the_values_are_the_function_itself():
-    # a probe that returns what build's derivative depends on gives the same gradient
-    def loss_probe(t):
-        out = forward_jacobian(build, t, probe=lambda s: (s["a"], s["b"], s["c"]))
-        return jnp.sum(out["M"] ** 3) + jnp.sum(jnp.cos(out["v"]))
-
-    sub = {n: TREE[n] for n in ("a", "b", "u")}
-    got = jax.grad(lambda s: loss_probe({**TREE, **s}))(sub)
-    want = jax.grad(lambda s: loss({**TREE, **s}, False) - s["u"] ** 2)(sub)
-    for n in sub:
-        np.testing.assert_allclose(np.asarray(got[n]), np.asarray(want[n]), rtol=1e-13, atol=1e-15)
-    # undifferentiated, the value is build's own, bit for bit
+def test_the_value_is_the_function_itself():
+    # undifferentiated (and under jit), the value is build's own, bit for bit
     out, ref = forward_jacobian(build, TREE), build(TREE)
+    assert all(np.array_equal(np.asarray(out[k]), np.asarray(ref[k])) for k in ref)
+    out = jax.jit(lambda t: forward_jacobian(build, t))(TREE)
     assert all(np.array_equal(np.asarray(out[k]), np.asarray(ref[k])) for k in ref)

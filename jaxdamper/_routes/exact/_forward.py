@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
-from jax.extend.core import Literal
+from jax.extend.core import Literal, jaxpr_as_fun
 
 _MAX_DIRECTIONS = 3  # forward directions above which the tables are differentiated as they are:
 # scene 1's tables at 4 levels took 0.09 ms to build, 0.25 ms with one tangent (forward mode)
@@ -38,45 +38,37 @@ def needed_inputs(jaxpr) -> list[bool]:
     return [v in need for v in jaxpr.invars]
 
 
-def forward_jacobian(build, tree, probe=None):
+def forward_jacobian(build, tree):
     """`build(tree)` (a pytree of float arrays), differentiable in `tree`'s float leaves, its
     derivative taken by forward mode in the perturbed leaves it reads (see the module
-    docstring). `build` must be a function of `tree` alone. `probe(tree)`: a cheaper function
-    whose outputs are all that `build`'s derivative depends on, traced to find the leaves read
-    (default `build` itself: the tables' trace took 0.23 s of a gradient's first call)."""
+    docstring). `build` must be a function of `tree` alone. It is traced once, to a jaxpr that
+    the value, the walk for the leaves read and the rule's tangents all evaluate: a gradient
+    traced the tables' Python code twice otherwise (0.2 s of its first call)."""
     leaves, treedef = jax.tree_util.tree_flatten(tree)
-    probe = build if probe is None else probe
-
-    def run(*xs):
-        return build(jax.tree_util.tree_unflatten(treedef, xs))
-
-    def run_probe(*xs):
-        return probe(jax.tree_util.tree_unflatten(treedef, xs))
-
+    closed, shape = jax.make_jaxpr(lambda *xs: build(jax.tree_util.tree_unflatten(treedef, xs)),
+                                   return_shape=True)(*leaves)
+    reads_leaf = needed_inputs(closed.jaxpr)
+    run = jaxpr_as_fun(closed)  # flat leaves -> flat outputs
     fn = jax.custom_jvp(run)
 
     def rule(primals, tangents):
         moved = [i for i, t in enumerate(tangents) if not isinstance(t, SymbolicZero)]
 
-        def on_moved(f):  # `f` as a function of the perturbed leaves
-            def g(*ys):
-                xs = list(primals)
-                for i, y in zip(moved, ys):
-                    xs[i] = y
-                return f(*xs)
-            return g
+        def along(*ys):  # `run` as a function of the perturbed leaves
+            xs = list(primals)
+            for i, y in zip(moved, ys):
+                xs[i] = y
+            return run(*xs)
 
-        along = on_moved(run)
         x_moved = [primals[i] for i in moved]
-        reads = needed_inputs(jax.make_jaxpr(on_moved(run_probe))(*x_moved).jaxpr)
-        used = [k for k, r in enumerate(reads) if r]
-        size = sum(int(np.size(x_moved[k])) for k in used)
+        reads = [reads_leaf[i] for i in moved]
+        size = sum(int(np.size(x)) for x, r in zip(x_moved, reads) if r)
         if size > _MAX_DIRECTIONS:  # many directions: the tables' own tangent
             return jax.jvp(along, x_moved, [tangents[i] for i in moved])
         if size == 0:  # no perturbed leaf reaches the tables
             out = along(*x_moved)
-            return out, jax.tree_util.tree_map(jnp.zeros_like, out)
-        # one basis tangent per scalar of the used leaves (zeros for the others, which the
+            return out, [jnp.zeros_like(o) for o in out]
+        # one basis tangent per scalar of the leaves read (zeros for the others, which the
         # tables do not read), the Jacobian by forward mode, a value here (no tangent flows
         # through it), and the tangent as its product with the leaves' tangents
         basis, coeff = [], []
@@ -91,11 +83,11 @@ def forward_jacobian(build, tree, probe=None):
             basis.append(jnp.asarray(rows))
         if size == 1:
             out, J = jax.jvp(along, x_moved, [b[0] for b in basis])
-            J = jax.tree_util.tree_map(lambda j: j[None], J)
+            J = [j[None] for j in J]
         else:
             out, J = jax.vmap(lambda *b: jax.jvp(along, x_moved, list(b)), out_axes=(None, 0))(*basis)
         dtheta = jnp.concatenate(coeff)
-        return out, jax.tree_util.tree_map(lambda j: jnp.tensordot(dtheta, j, axes=1), J)
+        return out, [jnp.tensordot(dtheta, j, axes=1) for j in J]
 
     fn.defjvp(rule, symbolic_zeros=True)
-    return fn(*leaves)
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(shape), fn(*leaves))

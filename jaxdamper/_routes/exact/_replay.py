@@ -45,7 +45,6 @@ from ._tables import (
     _loop_tangents,
     _quad,
     _replay_tables,
-    _table_inputs,
     _segment,
     _unstack,
     _Tables,
@@ -183,7 +182,7 @@ def tables(scene, *, levels: int, stacked: bool = False, forms=_FORMS) -> _Table
         model = linear_model(scene)
         return _replay_tables(model, _grid_steps(model, scene, _N_GRID_REPLAY), levels, stacked, forms)
 
-    return forward_jacobian(build, scene, probe=lambda s: _table_inputs(linear_model(s)))
+    return forward_jacobian(build, scene)
 
 
 def replay(model: LinearModel, ts, t1, found: Found, tb: _Tables, *, throw: bool, result):

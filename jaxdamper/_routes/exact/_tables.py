@@ -85,14 +85,6 @@ def _rank_one(model: LinearModel):
     return {"x1sq": model.c_x1[None] * regimes, "tipsq": model.c_tip[None] * regimes}
 
 
-def _table_inputs(model: LinearModel):
-    """Everything of the model that the tables' values depend on, with derivatives: the regime
-    matrices, the quadratic forms and the rank-one forms' vectors (the step h, which only
-    organises the tables, has none). `_replay.tables` differentiates the tables in the
-    parameters these read (`_forward.forward_jacobian`'s `probe`)."""
-    return model.A, _forms(model), _rank_one(model)
-
-
 def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool = False, forms=_FORMS) -> _Tables:
     r"""Tables that make every segment of the replay a handful of matrix-vector products.
 
@@ -110,7 +102,7 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
     `forms`: the names (in _FORMS) of the forms integrated; the others are not built at all."""
     K, L = _K_REPLAY, levels
     n = model.n
-    A, Qs, cs = _table_inputs(model)
+    Qs = _forms(model)
     forms = tuple(name for name in _FORMS if name in forms)  # _FORMS' order
     if not forms:
         groups = {}
@@ -119,10 +111,11 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
     else:
         groups = {name: (name,) for name in forms}
     Q = {g: jnp.stack([Qs[name] for name in names], axis=1) for g, names in groups.items()}  # (3, F, n, n)
+    cs = _rank_one(model)
     C = {g: jnp.stack([cs[name] for name in names], axis=1) for g, names in groups.items()
          if all(name in _RANK_ONE for name in names)}  # (3, F, n)
     h = jax.lax.stop_gradient(h)  # the step only organises the tables; results do not depend on it
-    P1 = jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(A, h)  # (3, n, n)
+    P1 = jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, h)  # (3, n, n)
 
     def w_step(A, Qf, dt):  # int_0^dt e^{A^T t} Qf e^{A t} dt (Van Loan), Qf scaled to O(1)
         c = jax.lax.stop_gradient(jnp.max(jnp.abs(Qf)))
@@ -133,7 +126,7 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
         return c * mm(F[n:, n:].T, F[:n, n:])
 
     w_forms = jax.vmap(w_step, in_axes=(None, 0, None))  # over a group's forms
-    W1 = {g: jax.vmap(w_forms)(A, Qg, h) for g, Qg in Q.items()}  # each (3, F, n, n)
+    W1 = {g: jax.vmap(w_forms)(model.A, Qg, h) for g, Qg in Q.items()}  # each (3, F, n, n)
 
     def level(carry, _):
         P1, W1 = carry
@@ -150,7 +143,7 @@ def _replay_tables(model: LinearModel, h, levels: int = _LEVELS, stacked: bool =
     # a scan over the levels, not a Python loop: XLA:CPU compiles a loop whole (see
     # `jaxdamper._config.configure_xla_cpu`), where the unrolled levels ran as some 100 separate kernels
     _, (Ps, Ws) = jax.lax.scan(level, (P1, W1), None, length=L)
-    TP = jax.vmap(_taylor_table)(A)
+    TP = jax.vmap(_taylor_table)(model.A)
     overflow = ("Exact route: the matrix exponential of one grid step overflowed (a regime matrix far "
                 "from normal, or a non-finite parameter); check the scene's parameters.")
     P_all = eqx.error_if(Ps, ~jnp.all(jnp.isfinite(Ps[0])), overflow)
