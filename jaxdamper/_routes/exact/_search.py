@@ -325,39 +325,42 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
         found, iv, t_end, z_end = jax.lax.cond(r == FREE, scan, functools.partial(scan, guards=1), c.t, c.z, c.first)
     found = found & go
 
-    def skip(r, iv, held):
-        return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0)
+    # the switch in the flagged interval, and the state at it: a branch on a lone trajectory
+    # (one branch for the refinement and the state, which a second cond for the state alone
+    # cost more than); in the batched body every member refines (the Newton loops of members
+    # with nothing flagged stop at once). One guard per iteration: where both are flagged in
+    # one interval (rare: a wall's graze candidate beside the other's crossing), guard 0's root
+    # is held and the same block is scanned again (the same values) to refine guard 1, and the
+    # earlier root wins (guard 0 on a tie)
+    held = (c.held, c.held_root, c.held_piece)
 
-    # a branch on a lone trajectory; in the batched body every member refines (the Newton loops
-    # of members with nothing flagged stop at once). One guard per iteration: where both are
-    # flagged in one interval (rare: a wall's graze candidate beside the other's crossing),
-    # guard 0's root is held and the same block is scanned again (the same values) to refine
-    # guard 1, and the earlier root wins (guard 0 on a tie)
-    refine_one = functools.partial(_refine_one, consts)
+    def switch(found, r, iv, held):
+        held, held_root, held_piece = held
+        root_g, g, p = _refine_one(consts, r, iv, held)
+        both = found & iv.flag[0] & iv.flag[1]
+        hold = both & ~held
+        take_held = both & held & (held_root <= root_g)
+        root = jnp.where(hold, jnp.inf, jnp.where(take_held, held_root, root_g))
+        g = jnp.where(take_held, 0, g)
+        p = jnp.where(take_held, held_piece, p)
+        t_ev = iv.t + root
+        hit = found & jnp.isfinite(root) & (t_ev <= t1)
+        # the state at the switch, from the grid state by the same Taylor polynomial the root
+        # was found on (the root is converged to 1e-12 of a grid step; the replay's Newton step
+        # from its own matrix exponential then corrects by round-off only)
+        s_ev = jnp.where(hit, root, 0.0)
+        zm = _poly_eval(mv(_take(consts.TP, r), iv.z), s_ev)
+        return root_g, g, p, hold, t_ev, hit, zm
+
+    def none(found, r, iv, held):  # nothing flagged: no switch (zm is not used)
+        z = jnp.zeros_like(iv.z)
+        no = jnp.asarray(False)
+        return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0), no, iv.t + jnp.inf, no, z
+
     if batched:
-        root_g, g, p = refine_one(r, iv, c.held)
+        root_g, g, p, hold, t_ev, hit, zm = switch(found, r, iv, held)
     else:
-        root_g, g, p = jax.lax.cond(found, refine_one, skip, r, iv, c.held)
-    both = found & iv.flag[0] & iv.flag[1]
-    hold = both & ~c.held
-    take_held = both & c.held & (c.held_root <= root_g)
-    root = jnp.where(hold, jnp.inf, jnp.where(take_held, c.held_root, root_g))
-    g = jnp.where(take_held, 0, g)
-    p = jnp.where(take_held, c.held_piece, p)
-    t_ev = iv.t + root
-    hit = found & jnp.isfinite(root) & (t_ev <= t1)
-    # the state at the switch, from the grid state by the same Taylor polynomial the root was
-    # found on (the root is converged to 1e-12 of a grid step; the replay's Newton step from its
-    # own matrix exponential then corrects by round-off only)
-    s_ev = jnp.where(hit, root, 0.0)
-
-    def taylor(z_a, s):
-        return _poly_eval(mv(_take(consts.TP, r), z_a), s)
-
-    if batched:
-        zm = taylor(iv.z, s_ev)
-    else:  # (where there is no switch, zm is not used)
-        zm = jax.lax.cond(hit, taylor, lambda z_a, s: jnp.zeros_like(z_a), iv.z, s_ev)
+        root_g, g, p, hold, t_ev, hit, zm = jax.lax.cond(found, switch, none, found, r, iv, held)
     zp = mv(_take(model.reset, r, g), zm)
     # the buffers change in one slot, and only at a switch (no select of whole buffers: under
     # vmap that cost more than the search itself)
