@@ -4,7 +4,8 @@ scalar, vector and unread leaves, every path of its rule (no direction, one, sev
 than `_MAX_DIRECTIONS`, which falls back to the function's own tangent) gives the gradient,
 the forward-mode Jacobian and the batched gradient of differentiating the function as it is.
 The two differ in the order of their sums only: 1e-13 relative (float64 round-off, a few
-hundred ulp at most over these sums)."""
+hundred ulp at most over these sums), and 1e-15 absolute for entries that are O(1) sums
+cancelling to near zero (a few ulp of their O(1) terms)."""
 
 from __future__ import annotations
 

@@ -52,41 +52,37 @@ def forward_jacobian(build, tree):
     fn = jax.custom_jvp(run)
 
     def rule(primals, tangents):
-        moved = [i for i, t in enumerate(tangents) if not isinstance(t, SymbolicZero)]
+        # the leaves that are perturbed and that the tables read (only those move the tables)
+        used = [i for i, t in enumerate(tangents) if not isinstance(t, SymbolicZero) and reads_leaf[i]]
 
-        def along(*ys):  # `run` as a function of the perturbed leaves
+        def along(*ys):  # `run` as a function of the used leaves
             xs = list(primals)
-            for i, y in zip(moved, ys):
+            for i, y in zip(used, ys):
                 xs[i] = y
             return run(*xs)
 
-        x_moved = [primals[i] for i in moved]
-        reads = [reads_leaf[i] for i in moved]
-        size = sum(int(np.size(x)) for x, r in zip(x_moved, reads) if r)
-        if size > _MAX_DIRECTIONS:  # many directions: the tables' own tangent
-            return jax.jvp(along, x_moved, [tangents[i] for i in moved])
+        x_used = [primals[i] for i in used]
+        size = sum(int(np.size(x)) for x in x_used)
         if size == 0:  # no perturbed leaf reaches the tables
-            out = along(*x_moved)
+            out = run(*primals)
             return out, [jnp.zeros_like(o) for o in out]
-        # one basis tangent per scalar of the leaves read (zeros for the others, which the
-        # tables do not read), the Jacobian by forward mode, a value here (no tangent flows
-        # through it), and the tangent as its product with the leaves' tangents
-        basis, coeff = [], []
-        offset = 0
-        for k, i in enumerate(moved):
-            x = jnp.asarray(primals[i])
-            rows = np.zeros((size,) + x.shape, x.dtype)
-            if reads[k]:
-                rows.reshape(size, -1)[offset:offset + x.size] = np.eye(x.size, dtype=x.dtype)
-                coeff.append(jnp.ravel(tangents[i]))
-                offset += x.size
+        if size > _MAX_DIRECTIONS:  # many directions: the tables' own tangent
+            return jax.jvp(along, x_used, [tangents[i] for i in used])
+        # one basis tangent per scalar of the used leaves, the Jacobian by forward mode, a
+        # value here (no tangent flows through it), and the tangent as its product with the
+        # leaves' tangents
+        basis, offset = [], 0
+        for x in x_used:
+            rows = np.zeros((size,) + jnp.shape(x), jnp.result_type(x))
+            rows.reshape(size, -1)[offset:offset + rows[0].size] = np.eye(rows[0].size, dtype=rows.dtype)
+            offset += rows[0].size
             basis.append(jnp.asarray(rows))
         if size == 1:
-            out, J = jax.jvp(along, x_moved, [b[0] for b in basis])
+            out, J = jax.jvp(along, x_used, [b[0] for b in basis])
             J = [j[None] for j in J]
         else:
-            out, J = jax.vmap(lambda *b: jax.jvp(along, x_moved, list(b)), out_axes=(None, 0))(*basis)
-        dtheta = jnp.concatenate(coeff)
+            out, J = jax.vmap(lambda *b: jax.jvp(along, x_used, list(b)), out_axes=(None, 0))(*basis)
+        dtheta = jnp.concatenate([jnp.ravel(tangents[i]) for i in used])
         return out, [jnp.tensordot(dtheta, j, axes=1) for j in J]
 
     fn.defjvp(rule, symbolic_zeros=True)

@@ -332,10 +332,10 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     # one interval (rare: a wall's graze candidate beside the other's crossing), guard 0's root
     # is held and the same block is scanned again (the same values) to refine guard 1, and the
     # earlier root wins (guard 0 on a tie)
-    held = (c.held, c.held_root, c.held_piece)
+    holding = (c.held, c.held_root, c.held_piece)  # a root held from the last iteration
 
-    def switch(found, r, iv, held):
-        held, held_root, held_piece = held
+    def switch(found, r, iv, holding):
+        held, held_root, held_piece = holding
         root_g, g, p = _refine_one(consts, r, iv, held)
         both = found & iv.flag[0] & iv.flag[1]
         hold = both & ~held
@@ -352,15 +352,15 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
         zm = _poly_eval(mv(_take(consts.TP, r), iv.z), s_ev)
         return root_g, g, p, hold, t_ev, hit, zm
 
-    def none(found, r, iv, held):  # nothing flagged: no switch (zm is not used)
+    def none(found, r, iv, holding):  # nothing flagged: no switch (zm is not used)
         z = jnp.zeros_like(iv.z)
         no = jnp.asarray(False)
         return jnp.asarray(jnp.inf), jnp.asarray(0), jnp.asarray(0), no, iv.t + jnp.inf, no, z
 
     if batched:
-        root_g, g, p, hold, t_ev, hit, zm = switch(found, r, iv, held)
+        root_g, g, p, hold, t_ev, hit, zm = switch(found, r, iv, holding)
     else:
-        root_g, g, p, hold, t_ev, hit, zm = jax.lax.cond(found, switch, none, found, r, iv, held)
+        root_g, g, p, hold, t_ev, hit, zm = jax.lax.cond(found, switch, none, found, r, iv, holding)
     zp = mv(_take(model.reset, r, g), zm)
     # the buffers change in one slot, and only at a switch (no select of whole buffers: under
     # vmap that cost more than the search itself)
