@@ -364,6 +364,33 @@ def test_search_reads_the_replay_tables_as_its_own_grid():
         np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
 
 
+def test_contact_blocks_change_the_switches_at_round_off_only():
+    """A lone trajectory's search scans `contact_block` grid points at once in a contact regime
+    (24 by default, against `block` = 8 in free flight): the grid states are the same
+    propagators' products, so the switches agree with a search whose contact blocks are 8
+    points long to the round-off that the scene's conditioning carries (scene 1 over 5
+    periods, 42 switches: measured 1.6e-13 s; the bound is 1e-9 s, the grid states' round-off
+    amplified over the sequence), and the replay tables' first level as the grid (up to 32
+    points) gives bit for bit what the search's own propagators give (beyond 32 points, 40
+    here, the search builds its own)."""
+    from jaxdamper._routes.exact._search import search
+
+    scene = jd.io.reference_scene(t1=5.0)
+    model = linear_model(scene)
+    tb = _replay_tables(model, _grid_steps(model, scene, 32), levels=4)
+    kw = dict(n_grid=32, block=8, events=64, graze_margin=1e-2)
+    short = search(model, scene, scene.t1, contact_block=8, **kw)
+    for cb in (24, 40):
+        own = search(model, scene, scene.t1, contact_block=cb, **kw)
+        assert int(own.n_events) == int(short.n_events) == 42 and not bool(own.overflow)
+        np.testing.assert_array_equal(np.asarray(own.Gd), np.asarray(short.Gd))
+        np.testing.assert_allclose(np.asarray(own.T)[:42], np.asarray(short.T)[:42], rtol=0, atol=1e-9)
+        if cb <= 32:
+            shared = search(model, scene, scene.t1, contact_block=cb, grid=(tb.P[0, :, :cb + 1], tb.TP), **kw)
+            for a, b in zip(own, shared):
+                np.testing.assert_array_equal(np.asarray(b), np.asarray(a))
+
+
 @pytest.mark.parametrize("scene_file", ["reference.json", "reference_clamped.json"])
 def test_contact_scan_of_guard_0_alone_is_the_scan_of_both(scene_file):
     """In a contact regime guard 1 is never valid, so a lone trajectory's search scans guard 0

@@ -28,6 +28,7 @@ from jaxdamper.io import REFERENCE_SCENE, SceneFileError, scene_from_dict
         (lambda: jd.Scene(jd.SDOF(), jd.ImpactDamper(0.05, 0.1), jd.InitialState(), 0.0),
          r"Argument `t1` \(in s\) must be > 0.0"),
         (lambda: jd.Exact(n_grid=4), r"Argument `n_grid` must be >= 8"),
+        (lambda: jd.Exact(contact_block=0), r"Argument `contact_block` must be >= 1"),
         (lambda: jd.Smooth(eps=0.0), r"Argument `eps` must be > 0"),
         (lambda: jd.Hybrid(rtol=2.0), r"Argument `rtol` must be in \(0, 1\)"),
         (lambda: jd.simulate(jd.io.reference_scene(t1=1.0), n_save=1), r"Argument `n_save` must be >= 2"),

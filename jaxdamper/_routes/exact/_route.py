@@ -38,6 +38,13 @@ class Exact(AbstractRoute):
       how far that carries depends on the scene's conditioning (scene 1's 1000-clearance sweep:
       the RMS of 191 clearances moved by more than 1e-9 relative between blocks 32 and 8, at
       most 2.8e-4, where the rattling is chaotic; the gradient at the reference, 4e-8).
+    - `contact_block`: the same for a lone trajectory's blocks in a contact regime (default 24;
+      a batched search, under `jax.vmap` or `jd.sweep(..., vectorize=k)` with k > 1, scans `block`
+      points in every regime). A contact lasts about half a period of the contact's fastest
+      mode, some 16 to 18 of its grid steps (scene 1: 17-18), so a block of 24 points usually
+      finds the exit in the contact's first iteration, where blocks of 8 took three (*one-off*,
+      `lax.map` over 200 clearances of scene 1's RMS: 175 us a member against 185 us, and 173
+      against 186 in a second process). Like `block`, it moves grid states at round-off only.
     - `max_events`: size of the event buffer, a static bound on the number of switches in
       [0, t1] (each contact is two). None (the default) compiles 256 and lets `simulate` grow it
       (fourfold, up to 65536) when a trajectory needs more; a number fixes it, and exceeding it
@@ -74,6 +81,7 @@ class Exact(AbstractRoute):
 
     n_grid: int = eqx.field(static=True, default=32)
     block: int = eqx.field(static=True, default=8)
+    contact_block: int = eqx.field(static=True, default=24)
     max_events: int | None = eqx.field(static=True, default=None)
     graze_margin: float = eqx.field(static=True, default=1e-2)
     linear: bool = eqx.field(static=True, default=False)
@@ -87,6 +95,8 @@ class Exact(AbstractRoute):
             raise ValueError(f"Argument `n_grid` must be >= 8, but is {self.n_grid}.")
         if self.block < 1:
             raise ValueError(f"Argument `block` must be >= 1, but is {self.block}.")
+        if self.contact_block < 1:
+            raise ValueError(f"Argument `contact_block` must be >= 1, but is {self.contact_block}.")
         if self.max_events is not None and (isinstance(self.max_events, bool) or not isinstance(self.max_events, int)
                                             or self.max_events < 1):
             raise ValueError(f"Argument `max_events` must be None (sized by simulate) or an integer >= 1, but is "
@@ -149,10 +159,10 @@ class Exact(AbstractRoute):
             # tables are the replay tables' first level and Taylor tables, the same
             # computation: read from there, they are traced and compiled once
             grid = None
-            if self.n_grid == _N_GRID_REPLAY and self.block <= _K_REPLAY:
-                grid = (tb.P[0, :, : self.block + 1], tb.TP)
+            if self.n_grid == _N_GRID_REPLAY and max(self.block, self.contact_block) <= _K_REPLAY:
+                grid = (tb.P[0, :, : max(self.block, self.contact_block) + 1], tb.TP)
             model_s, scene_s, t1_s, grid_s = _no_tangents((model, scene, t1, grid))
-            found = search(model_s, scene_s, t1_s, n_grid=self.n_grid, block=self.block, events=self.events,
+            found = search(model_s, scene_s, t1_s, n_grid=self.n_grid, block=self.block, contact_block=self.contact_block, events=self.events,
                            graze_margin=self.graze_margin, grid=grid_s)
         result = RESULTS.successful
         t1, result = record(

@@ -3,7 +3,8 @@ trajectory (not differentiated; the replay, `_replay`, carries the derivatives).
 
 From the current state, a look-ahead block of `block` grid states $e^{A_r k\Delta_r} z$ is
 formed at once (one batched matvec with precomputed propagators; $\Delta_r$ is `1/n_grid` of
-the regime's shortest period). Each interval is tested for a sign change of every guard $\ell$
+the regime's shortest period; a lone trajectory's blocks in a contact regime hold
+`contact_block` states, enough to reach a typical contact's exit at once). Each interval is tested for a sign change of every guard $\ell$
 and, with the exact derivatives at both ends, for an interior minimum (a grazing candidate); a
 candidate is resolved by locating the extremum exactly (Newton on $\dot\ell$) and testing its
 sign, so a contact whose entry and exit fall inside one interval is not missed. Within an
@@ -107,6 +108,7 @@ class _SearchConsts(NamedTuple):
     model: LinearModel
     dts: jnp.ndarray  # (3,) grid step per regime
     P: jnp.ndarray  # (3, block+1, n, n) grid propagators e^{A_r k dt_r}
+    P_contact: jnp.ndarray  # (3, contact_block+1, n, n) the same, for a lone trajectory's contact blocks
     TP: jnp.ndarray  # (3, 13, n, n) Taylor tables A_r^j / j!
     GC: jnp.ndarray  # (3, 2, P, 13, n) guard pieces' Taylor rows (P = 1 or 2)
     GD: jnp.ndarray  # (3, 2, P, 3, n) their rows for the value and two rates
@@ -248,7 +250,7 @@ class _Interval(NamedTuple):
     z_end: jnp.ndarray  # (n,) grid state at its end
 
 
-def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin, guards=2):
+def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin, guards=2, P=None):
     """The block of grid states from zc (at time tc, in regime r): whether an interval is
     flagged, the first flagged one (`_Interval`), and the block's end time and state. `first`:
     tc is a switch (or t = 0), so the first interval also tests leaving the regime at once.
@@ -256,9 +258,10 @@ def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin, guards=2)
     `_model.base.assemble`); the interval then reads guard 1 as not flagged."""
     model, t1 = consts.model, consts.t1
     dt = _take(consts.dts, r)
-    K = consts.P.shape[1] - 1
+    P = consts.P if P is None else P
+    K = P.shape[1] - 1
     ks = np.arange(K + 1, dtype=np.float64)
-    Z = mv(_take(consts.P, r), zc)  # (K+1, n)
+    Z = mv(_take(P, r), zc)  # (K+1, n)
     tk = tc + ks * dt
     ell, dell, ddell = _guard_values(_take(consts.GD, r)[:guards], _take(model.sign, r)[:guards], Z)
     a, b = ell[:-1], ell[1:]
@@ -322,7 +325,8 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     if batched:
         found, iv, t_end, z_end = scan(c.t, c.z, c.first)
     else:
-        found, iv, t_end, z_end = jax.lax.cond(r == FREE, scan, functools.partial(scan, guards=1), c.t, c.z, c.first)
+        found, iv, t_end, z_end = jax.lax.cond(r == FREE, scan, functools.partial(scan, guards=1, P=consts.P_contact),
+                                               c.t, c.z, c.first)
     found = found & go
 
     # the switch in the flagged interval, and the state at it: a branch on a lone trajectory
@@ -389,7 +393,8 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     )
 
 
-def _search_consts(model: LinearModel, scene, t1, *, n_grid: int, block: int, grid=None) -> _SearchConsts:
+def _search_consts(model: LinearModel, scene, t1, *, n_grid: int, block: int, contact_block: int | None = None,
+                   grid=None) -> _SearchConsts:
     """What the search's loop reads (`_SearchConsts`): the grid steps, propagators and Taylor
     tables (`grid`, see `search`), and the guards' polynomial rows."""
     dts = _grid_steps(model, scene, n_grid)
@@ -398,25 +403,27 @@ def _search_consts(model: LinearModel, scene, t1, *, n_grid: int, block: int, gr
     # interval the state and every guard are polynomials in the time s since a grid state,
     # each a single contraction with that state (no chains of small products in the loop)
     # (one piece per guard where the two coincide: the unclamped laws, `LinearModel.clamped`)
+    contact_block = block if contact_block is None else contact_block
+    K = max(block, contact_block)
     if grid is None:
-        P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), block)  # (3, K+1, n, n)
+        P = _powers(jax.vmap(lambda A, dt: expm(A * dt, _STEP_SQUARINGS))(model.A, dts), K)  # (3, K+1, n, n)
         TP = jax.vmap(_taylor_table)(model.A)  # (3, 13, n, n)
     else:
         P, TP = grid
     pieces = model.pieces if model.clamped else model.pieces[:, :, :1]
     GC = jnp.sum(pieces[:, :, :, None, :, None] * TP[:, None, None], axis=-2)  # (3, 2, P, 13, n)
     GD = GC[:, :, :, :3] * jnp.asarray([1.0, 1.0, 2.0])[:, None]  # value, rate, second rate
-    return _SearchConsts(model, dts, P, TP, GC, GD, t1)
+    return _SearchConsts(model, dts, P[:, : block + 1], P[:, : contact_block + 1], TP, GC, GD, t1)
 
 
 def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float,
-           grid=None) -> Found:
+           contact_block: int | None = None, grid=None) -> Found:
     """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
     `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments. `grid`:
     the grid propagators (3, block+1, n, n) and Taylor tables (3, 13, n, n) where the caller
     has them (the replay's tables hold both when n_grid is theirs: `Exact.run`), else None."""
     E = _buffer_size(events)
-    consts = _search_consts(model, scene, t1, n_grid=n_grid, block=block, grid=grid)
+    consts = _search_consts(model, scene, t1, n_grid=n_grid, block=block, contact_block=contact_block, grid=grid)
 
     def make_step(consts: _SearchConsts, batched: bool = False):
         """The loop's body and condition over `consts` (which an outer vmap may batch: see
