@@ -426,3 +426,43 @@ def test_contact_scan_of_guard_0_alone_is_the_scan_of_both(scene_file):
             found_any |= bool(both[0])
             stayed_any |= not bool(both[0])
     assert found_any and stayed_any  # the states cover both outcomes
+
+
+def test_short_chunks_give_the_values_of_every_level():
+    """The replay's chunks whose segments all fit the tables' first level skip the higher
+    levels when it is evaluated, and are differentiated through every level
+    (`_replay._chunks`): the same values either way, the skipped entries being the identity
+    and zero. Compared here as a jitted trajectory against the primal of its jvp in d (the
+    rule's path), on scene 1 at d = 0.6 over 10 s, where one chunk of four holds segments
+    beyond the first level (32 grid steps), so both kinds of chunk run. The two programs are
+    compiled apart, and their fusions may round differently: bit for bit with XLA's
+    optimisations, 1 ulp apart at the suite's compile setting (measured); the bound, 1e-12
+    relative, is that round-off carried through the trajectory's 30 switches. A level left out
+    where a segment needs it would propagate that segment by the wrong entry: an O(1) error."""
+    from jaxdamper._routes.exact._search import search
+
+    sc = jd.io.reference_scene(t1=10.0)
+    wide = jd.set_params(sc, {"d": 0.6})
+    model = linear_model(wide)
+    found = search(model, wide, wide.t1, n_grid=32, block=8, events=64, graze_margin=1e-2)
+    n = int(found.n_events)
+    T, G = np.asarray(found.T)[:n], np.asarray(found.Gd)[:n]
+    h, target = np.asarray(_grid_steps(model, wide, 32)), np.asarray(model.target)
+    r, steps = int(found.r0), []
+    for j in range(n):
+        steps.append((T[j] - (T[j - 1] if j else 0.0)) / h[r])
+        r = target[r, G[j]]
+    long_chunks = {j // 8 for j in np.nonzero(np.asarray(steps) >= 32)[0]}
+    assert 0 < len(long_chunks) < -(-n // 8)  # some chunks need the higher levels, some do not
+
+    route = jd.Exact().prepare(wide)
+
+    def f(d):
+        t = jd.simulate(jd.set_params(sc, {"d": d}), route, n_save=50)
+        return t.x1, t.v2, t.int_x1_sq, t.int_energy, t.energy.dissipated_contact, t.impacts.t_start
+
+    d = jnp.asarray(0.6)
+    plain = jax.jit(f)(d)
+    primal, _ = jax.jit(lambda d: jax.jvp(f, (d,), (jnp.ones(()),)))(d)
+    for a, b in zip(plain, primal):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0)

@@ -10,8 +10,9 @@ implicit-function-theorem one, $dt_e/d\theta = -(\partial\ell/\partial\theta)/\d
 chained through the resets. What the replay checks is its state at each switch against the
 search's, to `_CONSISTENT` of the state.
 
-It is a `lax.scan` over chunks of `_CHUNK` event slots, each chunk branch-free inside and
-skipped whole past the last switch. Each event slot is one step of the sequential scan
+It is a `lax.scan` over chunks of `_CHUNK` event slots, each chunk branch-free inside,
+skipped whole past the last switch, and, where it is evaluated rather than differentiated,
+run through the tables' first level alone where its segments are all that short (`_chunks`). Each event slot is one step of the sequential scan
 (`_switch`): it propagates the state from the last switch through the segment's table entries
 and Taylor remainder and integrates the segment on the way (`_tables._apply`, the function that
 also gives the states and integrals at the save times), then corrects the switching time's
@@ -24,6 +25,7 @@ from __future__ import annotations
 import functools
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -104,10 +106,11 @@ def _keep_value(value, x):
     return value + (x - jax.lax.stop_gradient(x))
 
 
-def _switch(tb: _Tables, target, carry: _Carry, inp) -> tuple[_Carry, tuple[_Switch, dict]]:
+def _switch(tb: _Tables, target, carry: _Carry, inp, *, levels: int) -> tuple[_Carry, tuple[_Switch, dict]]:
     """One event slot of the sequential scan: the segment from the last switch (the state through
     its table entries and Taylor remainder, and its integrals, by `_tables._apply`), the
-    switching time's tangent, the reset. `target` (3, 2): the regime each guard leads to. An
+    switching time's tangent, the reset. `target` (3, 2): the regime each guard leads to;
+    `levels`: the table levels the segment reads (the digits above are zero: `_chunk`). An
     idle slot (past the last event) repeats the carry and integrates nothing."""
     ev, seg = inp
     ok = ev.valid
@@ -115,7 +118,7 @@ def _switch(tb: _Tables, target, carry: _Carry, inp) -> tuple[_Carry, tuple[_Swi
     # as values); its derivative is minus the previous switching time's, and the Taylor
     # remainder's polynomial in it carries that into the state (A z dt) and the integrals
     tau = jnp.where(ok, ev.t - carry.t, 0.0)
-    Pe, We, TPr, Qr, Cr = _loop_entries(tb, seg.r, seg.digits, seg.d_tables)
+    Pe, We, TPr, Qr, Cr = _loop_entries(tb, seg.r, seg.digits, seg.d_tables, levels)
     zm, ints = _apply(tb, seg.r, carry.z, tau, Pe, We, jnp.where(ok, seg.n_steps, 0.0), TPr, Qr, Cr)
     # ev.t is the search's converged time, so the correction below is ~round-off in value; its
     # derivative is the implicit-function-theorem sensitivity of the switching time. The values
@@ -149,15 +152,18 @@ def _switch(tb: _Tables, target, carry: _Carry, inp) -> tuple[_Carry, tuple[_Swi
     return new, (sw, ints)
 
 
-def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switch, dict]]:
+def _chunk(tb: _Tables, target, carry: _Carry, xc, *, short: bool) -> tuple[_Carry, tuple[_Switch, dict]]:
     """One chunk of `_CHUNK` event slots, run where any member (of a vmap) has an event in it
-    and skipped otherwise (`_any_member`: the cond stays a branch under vmap, where a batched
-    predicate would run both branches for every member and select)."""
+    and skipped otherwise. `short`: a chunk whose segments are all shorter than the tables'
+    first level reaches (their higher digits zero; the entries those would read are the
+    identity and zero) runs through that level alone. `_any_member` keeps the choices branches
+    under vmap, where a batched predicate would run every branch for every member and select."""
     ev, seg = xc
     C = ev.t.shape[0]
+    L = tb.P.shape[0]
 
-    def run(carry):
-        return jax.lax.scan(functools.partial(_switch, tb, target), carry, (ev, seg))
+    def run(levels, carry):
+        return jax.lax.scan(functools.partial(_switch, tb, target, levels=levels), carry, (ev, seg))
 
     def skip(carry):
         # what idle slots give: no time passes, the state and regime stay, consistency
@@ -169,7 +175,48 @@ def _chunk(tb: _Tables, target, carry: _Carry, xc) -> tuple[_Carry, tuple[_Switc
         sw = _Switch(t=jnp.broadcast_to(carry.t, (C,)), zm=zz, zp=zz, r_from=rr, r_to=rr, consistent=yes, reach=yes)
         return carry, (sw, {g: jnp.zeros((C, len(names)), carry.t.dtype) for g, names in tb.groups.items()})
 
-    return jax.lax.cond(_any_member(ev.valid[0]), run, skip, carry)
+    if L == 1 or not short:
+        return jax.lax.cond(_any_member(ev.valid[0]), functools.partial(run, L), skip, carry)
+    high = _any_member(jnp.any(seg.digits[:, 1:] != 0))
+    branch = jnp.where(_any_member(ev.valid[0]), jnp.where(high, 2, 1), 0)
+    return jax.lax.switch(branch, [skip, functools.partial(run, 1), functools.partial(run, L)], carry)
+
+
+def _scan_chunks(tb: _Tables, target, init: _Carry, xs_c, *, short: bool):
+    """The replay's scan over chunks (`_chunk`). The chunk is rematerialised in reverse mode
+    (`jax.checkpoint`): a skipped chunk would otherwise write zeros for every residual of a run
+    one (performance page, item 8)."""
+    chunk = functools.partial(_chunk, tb, target, short=short)
+    return jax.lax.scan(jax.checkpoint(chunk, prevent_cse=False), init, xs_c)
+
+
+@eqx.filter_custom_jvp
+def _chunks(tb: _Tables, target, init: _Carry, xs_c):
+    """`_scan_chunks`, whose chunks of short segments skip the tables' higher levels where the
+    replay is evaluated (`short=True`), while its derivative is that of the scan through every
+    level (`short=False`): the same values bit for bit (the levels left out apply the identity
+    and add zero), and one chunk body to differentiate. The short chunks took scene 1's RMS
+    from 178 to 166 us a member, and in a value and gradient from 857 to 766 us, but the second
+    chunk body, differentiated, took that program's XLA compile from 4.6-5.2 s to 6.3-7.2 s
+    (*one-off*, one process, `lax.map` over 200 clearances; performance page, item 17)."""
+    return _scan_chunks(tb, target, init, xs_c, short=True)
+
+
+@_chunks.def_jvp
+def _chunks_jvp(primals, tangents):
+    flat, treedef = jax.tree_util.tree_flatten(primals)
+    flat_t = treedef.flatten_up_to(tangents)
+    moved = [i for i, t in enumerate(flat_t) if t is not None]
+
+    def full(*xs):
+        args = list(flat)
+        for i, x in zip(moved, xs):
+            args[i] = x
+        return _scan_chunks(*jax.tree_util.tree_unflatten(treedef, args), short=False)
+
+    out, t_out = jax.jvp(full, [flat[i] for i in moved], [flat_t[i] for i in moved])
+    inexact = lambda o, t: t if jnp.issubdtype(o.dtype, jnp.inexact) else None  # noqa: E731
+    return out, jax.tree_util.tree_map(inexact, out, t_out)
 
 
 def tables(scene, *, levels: int, stacked: bool = False, forms=_FORMS) -> _Tables:
@@ -215,13 +262,10 @@ def replay(model: LinearModel, ts, t1, found: Found, tb: _Tables, *, throw: bool
 
     z0 = model.z0
     # the replay runs over chunks of _CHUNK events, and a chunk with no event is skipped by a
-    # lax.cond (forward and backward), so that the cost follows n_events, not max_events.
-    # The chunk is rematerialised in reverse mode (`jax.checkpoint`): a skipped chunk would
-    # otherwise write zeros for every residual of a run one (performance page, item 8)
+    # lax.cond (forward and backward), so that the cost follows n_events, not max_events
     n_chunks = E // _CHUNK
     xs_c = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks, _CHUNK) + x.shape[1:]), (evs, segs))
-    chunk = functools.partial(_chunk, tb, model.target)
-    last, (sw_c, I_c) = jax.lax.scan(jax.checkpoint(chunk, prevent_cse=False), _Carry(jnp.zeros(()), z0, r0), xs_c)
+    last, (sw_c, I_c) = _chunks(tb, model.target, _Carry(jnp.zeros(()), z0, r0), xs_c)
     flat = lambda y: y.reshape((E,) + y.shape[2:])  # noqa: E731
     sw = jax.tree_util.tree_map(flat, sw_c)
     te, zm, zp, rfrom, rto = sw.t, sw.zm, sw.zp, sw.r_from, sw.r_to

@@ -210,15 +210,17 @@ def _loop_tangents(tb: _Tables, r, digits):
     return dict(P=_entry_tangents(tb.P, *index), W={g: _entry_tangents(Wg, *index) for g, Wg in tb.W.items()})
 
 
-def _loop_entries(tb: _Tables, r, digits, d):
+def _loop_entries(tb: _Tables, r, digits, d, levels=None):
     """What one segment of the replay's loops reads of the tables: the values from the tables
     behind `stop_gradient`, the derivatives from the segment's slice `d` of `_loop_tangents`.
     (P entries [L of (n, n)], W entries [L of {group: (F, n, n)}], TP[r], {group: Q[r]},
-    {group: C[r]}.) The small per-regime tables TP, Q and C are read in the loop as they are:
-    their tangents gathered outside took a lone value_and_grad in (d, zeta1, x20) from 2.7 to
-    3.1 ms and changed a sweep's by noise (*one-off*)."""
+    {group: C[r]}.) `levels`: read the first this many levels only (default all), for a
+    segment whose digits above them are zero (their entries are the identity and zero, so
+    leaving them out changes nothing). The small per-regime tables TP, Q and C are read in the
+    loop as they are: their tangents gathered outside took a lone value_and_grad in (d, zeta1,
+    x20) from 2.7 to 3.1 ms and changed a sweep's by noise (*one-off*)."""
     sg = jax.lax.stop_gradient
-    L = tb.P.shape[0]
+    L = tb.P.shape[0] if levels is None else levels
     Pe = [_take(sg(tb.P), lvl, r, digits[lvl]) + d["P"][lvl] for lvl in range(L)]
     We = [{g: _take(sg(Wg), lvl, r, digits[lvl]) + d["W"][g][lvl] for g, Wg in tb.W.items()}
           for lvl in range(L)]
