@@ -435,10 +435,12 @@ def test_short_chunks_give_the_values_of_every_level():
     and zero. Compared here as a jitted trajectory against the primal of its jvp in d (the
     rule's path), on scene 1 at d = 0.6 over 10 s, where one chunk of four holds segments
     beyond the first level (32 grid steps), so both kinds of chunk run. The two programs are
-    compiled apart, and their fusions may round differently: bit for bit with XLA's
-    optimisations, 1 ulp apart at the suite's compile setting (measured); the bound, 1e-12
-    relative, is that round-off carried through the trajectory's 30 switches. A level left out
-    where a segment needs it would propagate that segment by the wrong entry: an O(1) error."""
+    compiled apart, and their fusions may round differently (a trajectory's states 1 ulp apart
+    at the suite's compile setting, measured; bit for bit with XLA's optimisations); the bound,
+    1e-12 relative, is that round-off carried through the trajectory's 30 switches. A level
+    left out where a segment needs it propagates and integrates that segment from the wrong
+    entry: made to skip the long chunk's levels, the route raised (its state at the switch
+    disagrees with the search's), and without that check the RMS would move by O(1e-3)."""
     from jaxdamper._routes.exact._search import search
 
     sc = jd.io.reference_scene(t1=10.0)
@@ -455,14 +457,10 @@ def test_short_chunks_give_the_values_of_every_level():
     long_chunks = {j // 8 for j in np.nonzero(np.asarray(steps) >= 32)[0]}
     assert 0 < len(long_chunks) < -(-n // 8)  # some chunks need the higher levels, some do not
 
-    route = jd.Exact().prepare(wide)
-
-    def f(d):
-        t = jd.simulate(jd.set_params(sc, {"d": d}), route, n_save=50)
-        return t.x1, t.v2, t.int_x1_sq, t.int_energy, t.energy.dissipated_contact, t.impacts.t_start
-
+    # the RMS: the replay's integrals over every segment (its states at the switches are the
+    # search's values, so only the integrals would show a level left out)
+    rms = jd.objective_fn(sc, "rms", jd.Exact().prepare(wide))
     d = jnp.asarray(0.6)
-    plain = jax.jit(f)(d)
-    primal, _ = jax.jit(lambda d: jax.jvp(f, (d,), (jnp.ones(()),)))(d)
-    for a, b in zip(plain, primal):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0)
+    plain = jax.jit(lambda d: rms({"d": d}))(d)
+    primal, _ = jax.jit(lambda d: jax.jvp(lambda d: rms({"d": d}), (d,), (jnp.ones(()),)))(d)
+    np.testing.assert_allclose(float(plain), float(primal), rtol=1e-12, atol=0)
