@@ -27,7 +27,7 @@ import optax
 from ._contact import unclamped
 from ._metrics import OBJECTIVES as _TRAJECTORY_OBJECTIVES
 from ._metrics import _e0
-from ._routes.exact import Exact, forms_read
+from ._routes.exact import Exact, forms_read, levels_for_steps, member_steps
 from ._scene import Harmonic, InitialState, Scene
 from ._simulate import default_route, simulate
 
@@ -148,7 +148,32 @@ def objective_fn(scene, objective="rms", route=None, *, throw=None):
         traj = simulate(set_params(scene, params), route, n_save=2, throw=False)
         return metric(traj), traj.result
 
+    variants = {}
+
+    def for_sweep(values):
+        """This objective for a sweep over `values` (names -> 1-d arrays of the members'
+        concrete values), with the exact route's table levels sized to reach [0, t1] in every
+        member's fastest regime (`levels_for` over the members). Under the sweep's jit the
+        parameters are traced and the levels cannot be read from them, so the route would
+        compile its default of 6 where 4 may reach (scene 1: a value and gradient in (d,
+        zeta1, x20) per member took 0.93 ms with 6, performance page, item 18). Returns this
+        objective itself where the route is not exact, its levels are fixed, or the members'
+        steps are not finite; one function per number of levels, so that a sweep's compiled
+        program is reused."""
+        exact = route if route is not None else default_route(scene)
+        if not isinstance(exact, Exact) or exact.levels is not None:
+            return f
+        members = jax.vmap(lambda p: set_params(scene, p))({k: jnp.asarray(v) for k, v in values.items()})
+        levels = levels_for_steps(np.max(np.asarray(member_steps(members))))
+        if levels is None:
+            return f
+        if levels not in variants:
+            variants[levels] = objective_fn(scene, objective, dataclasses.replace(exact, levels=levels), throw=throw)
+        return variants[levels]
+
     f.with_status = with_status  # (value, Trajectory.result), never raising: what jd.sweep(throw=False) uses
+    f.for_sweep = for_sweep  # what jd.sweep calls with its members' values
+    f.route = route  # the route it simulates with (None: the scene's default)
     return f
 
 

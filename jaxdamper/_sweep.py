@@ -116,6 +116,9 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
         vectorize = _default_vectorize(devices)
     elif vectorize is not None and (isinstance(vectorize, bool) or not isinstance(vectorize, int) or vectorize < 1):
         raise ValueError(f"Argument `vectorize` must be \"auto\", None or an integer >= 1, but is {vectorize!r}.")
+    sized = getattr(fn, "for_sweep", None)
+    if sized is not None:  # an objective_fn: its route's tables sized to the members' values
+        fn = sized(arrays)
     if not throw:
         status_fn = getattr(fn, "with_status", None)
         if status_fn is None:

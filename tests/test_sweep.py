@@ -96,3 +96,31 @@ def test_parameters_shared_by_every_member_are_passed_once():
         np.testing.assert_allclose(float(v[i]), float(ref_v), rtol=1e-13)
         for name in ("d", "zeta1"):
             np.testing.assert_allclose(float(g[name][i]), float(ref_g[name]), rtol=1e-9)
+
+
+def test_a_sweep_sizes_the_tables_to_its_members():
+    """Under a sweep's jit the parameters are traced, so the exact route cannot read the
+    tables' levels from them and would compile 6; `jd.sweep` asks the objective for a version
+    sized to every member's concrete values first (`objective_fn(...).for_sweep`): the levels
+    that reach [0, t1] in the member with the most grid steps (`levels_for` over the members),
+    one function per number of levels (the sweep's compiled program is reused), and the
+    objective itself where the route is not exact or its levels are fixed. Scene 1 over 20
+    periods takes about 3.6e4 steps of its contact's grid at its own stiffness (4 levels reach
+    32^4 = 1.05e6); a contact 40 times stiffer takes 40 times as many (6 levels)."""
+    import numpy as np
+
+    import jaxdamper as jd
+
+    sc = jd.io.reference_scene()
+    f = jd.objective_fn(sc, "rms")
+    assert f.route.levels is None
+    d = np.linspace(0.5, 1.5, 5) * float(sc.damper.d)
+    soft = f.for_sweep({"d": d, "zeta1": np.full(5, float(sc.damper.contact.zeta1))})
+    assert soft.route.levels == 4 and soft.route.forms == f.route.forms
+    assert f.for_sweep({"d": d[::-1]}) is soft  # one function per number of levels
+    w1 = float(sc.damper.contact.omega1)
+    assert f.for_sweep({"d": d, "omega1": np.linspace(1.0, 40.0, 5) * w1}).route.levels == 6
+    fixed = jd.objective_fn(sc, "rms", jd.Exact(levels=8))
+    assert fixed.for_sweep({"d": d}) is fixed
+    hybrid = jd.objective_fn(sc, "rms", jd.Hybrid())
+    assert hybrid.for_sweep({"d": d}) is hybrid

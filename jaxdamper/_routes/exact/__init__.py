@@ -39,3 +39,5 @@ from ._route import Exact as Exact
 from ._route import forms_read as forms_read
 from ._route import is_linear as is_linear
 from ._route import levels_for as levels_for
+from ._route import levels_for_steps as levels_for_steps
+from ._route import member_steps as member_steps

@@ -253,13 +253,27 @@ def levels_for(scene, t1=None) -> int | None:
             h = _min_step_jit(jax.tree_util.tree_unflatten(treedef, leaves))
     else:
         h = _min_step_jit(scene)  # (one small compilation per kind of scene; eagerly ~11 ms a call)
-    steps = float(t1) / float(h)
+    return levels_for_steps(float(t1) / float(h))
+
+
+def levels_for_steps(steps) -> int | None:
+    """`levels_for`'s rule: the fewest levels whose tables reach `steps` grid steps (32^L >
+    steps), rounded up to 4, 6 or 8; None where `steps` is not finite."""
+    steps = float(steps)
     if not math.isfinite(steps):
         return None
     L = 1
     while L < _MAX_LEVELS and float(_K_REPLAY) ** L <= steps:
         L += 1
     return min(max(L + L % 2, _MIN_LEVELS), _MAX_LEVELS)  # few variants: scenes share compilations
+
+
+@eqx.filter_jit
+def member_steps(scenes):
+    """Each member's horizon in grid steps of its fastest regime, for a batch of scenes (a
+    scene whose leaves carry a leading member axis): what `levels_for_steps` sizes a sweep's
+    tables from."""
+    return jax.vmap(lambda sc: sc.t1 / _min_step(sc))(scenes)
 
 
 def is_linear(scene) -> bool:
