@@ -83,6 +83,8 @@ def sweep(fn, params: dict, *, grad: bool = False, devices=None, throw: bool = T
     depends on it alone is computed once for the whole batch (scene 1's value and gradient in
     (d, zeta1, x20) over 400 clearances at one zeta1 and x20: the exact route's tables and
     their Jacobian; performance page, item 15); its gradient still comes back per member.
+    An `fn` from `objective_fn` is first sized to the members' values (`fn.for_sweep`: the
+    exact route's table levels, which it cannot read from traced parameters; item 18).
 
     With `throw=False` (for an `fn` from `objective_fn`, which carries `fn.with_status`) a member
     whose solve fails does not abort the batch: its value (and gradient) is NaN, and the call
