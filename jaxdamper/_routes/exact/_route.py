@@ -58,7 +58,8 @@ class Exact(AbstractRoute):
       regime's fastest period (a segment, or the span from the last switch to a save time, may
       be no longer). None (the default) lets `prepare` size them to [0, t1] where the scene's
       horizon and regimes are concrete (`levels_for`: 4, 6 or 8; scene 1 over 20 periods: 4),
-      and compiles 6 where they are traced; a number (1 to 8) fixes them. Each level costs
+      and compiles 6 where they are traced (`jd.sweep` sizes them from its members' values
+      first, `objective_fn(...).for_sweep`); a number (1 to 8) fixes them. Each level costs
       every segment a few small products (`python experiments/table_levels.py`: scene 1's RMS
       1.19 ms at 6 levels, 1.00 ms at 4).
     - `linear`: set by `prepare` (which `simulate` calls outside jit) when the scene is
