@@ -10,15 +10,16 @@ implicit-function-theorem one, $dt_e/d\theta = -(\partial\ell/\partial\theta)/\d
 chained through the resets. What the replay checks is its state at each switch against the
 search's, to `_CONSISTENT` of the state.
 
-It is a `lax.scan` over chunks of `_CHUNK` event slots, each chunk branch-free inside,
-skipped whole past the last switch, and, where it is evaluated rather than differentiated,
-run through the tables' first level alone where its segments are all that short (`_chunks`). Each event slot is one step of the sequential scan
-(`_switch`): it propagates the state from the last switch through the segment's table entries
-and Taylor remainder and integrates the segment on the way (`_tables._apply`, the function that
-also gives the states and integrals at the save times), then corrects the switching time's
-tangent and applies the reset. The integrals' derivative in the switching time is the
-integrand at the switch times that tangent. The table entries are read in the scan from
-value-only tables, with their tangents gathered outside it (`_tables._loop_entries`)."""
+It is a `lax.scan` over chunks of `_CHUNK` event slots, each chunk branch-free inside, skipped
+whole past the last switch, and, where it is evaluated rather than differentiated, run through
+the tables' first level alone where its segments are all that short (`_chunks`). Each event
+slot is one step of the sequential scan (`_switch`): it propagates the state from the last
+switch through the segment's table entries and Taylor remainder and integrates the segment on
+the way (`_tables._apply`, the function that also gives the states and integrals at the save
+times), then corrects the switching time's tangent and applies the reset. The integrals'
+derivative in the switching time is the integrand at the switch times that tangent. The table
+entries are read in the scan from value-only tables, with their tangents gathered outside it
+(`_tables._loop_entries`)."""
 
 from __future__ import annotations
 
@@ -196,27 +197,16 @@ def _chunks(tb: _Tables, target, init: _Carry, xs_c):
     replay is evaluated (`short=True`), while its derivative is that of the scan through every
     level (`short=False`): the same values bit for bit (the levels left out apply the identity
     and add zero), and one chunk body to differentiate. The short chunks took scene 1's RMS
-    from 178 to 166 us a member, and in a value and gradient from 857 to 766 us, but the second
-    chunk body, differentiated, took that program's XLA compile from 4.6-5.2 s to 6.3-7.2 s
-    (*one-off*, one process, `lax.map` over 200 clearances; performance page, item 17)."""
+    from 178 to 166 us a member; differentiated as well, they took the value and gradient's
+    XLA compile from 4.6-5.2 s to 6.3-7.2 s and a gradient sweep from 1385/s to 1418/s, within
+    its noise (*one-off*, one process; performance page, item 17)."""
     return _scan_chunks(tb, target, init, xs_c, short=True)
 
 
 @_chunks.def_jvp
 def _chunks_jvp(primals, tangents):
-    flat, treedef = jax.tree_util.tree_flatten(primals)
-    flat_t = treedef.flatten_up_to(tangents)
-    moved = [i for i, t in enumerate(flat_t) if t is not None]
-
-    def full(*xs):
-        args = list(flat)
-        for i, x in zip(moved, xs):
-            args[i] = x
-        return _scan_chunks(*jax.tree_util.tree_unflatten(treedef, args), short=False)
-
-    out, t_out = jax.jvp(full, [flat[i] for i in moved], [flat_t[i] for i in moved])
-    inexact = lambda o, t: t if jnp.issubdtype(o.dtype, jnp.inexact) else None  # noqa: E731
-    return out, jax.tree_util.tree_map(inexact, out, t_out)
+    # (`tangents` holds None where a leaf is not differentiated, as `eqx.filter_jvp` reads it)
+    return eqx.filter_jvp(lambda *args: _scan_chunks(*args, short=False), primals, tangents)
 
 
 def tables(scene, *, levels: int, stacked: bool = False, forms=_FORMS) -> _Tables:

@@ -160,10 +160,12 @@ class Exact(AbstractRoute):
             # tables are the replay tables' first level and Taylor tables, the same
             # computation: read from there, they are traced and compiled once
             grid = None
-            if self.n_grid == _N_GRID_REPLAY and max(self.block, self.contact_block) <= _K_REPLAY:
-                grid = (tb.P[0, :, : max(self.block, self.contact_block) + 1], tb.TP)
+            points = max(self.block, self.contact_block)
+            if self.n_grid == _N_GRID_REPLAY and points <= _K_REPLAY:
+                grid = (tb.P[0, :, : points + 1], tb.TP)
             model_s, scene_s, t1_s, grid_s = _no_tangents((model, scene, t1, grid))
-            found = search(model_s, scene_s, t1_s, n_grid=self.n_grid, block=self.block, contact_block=self.contact_block, events=self.events,
+            found = search(model_s, scene_s, t1_s, n_grid=self.n_grid, block=self.block,
+                           contact_block=self.contact_block, events=self.events,
                            graze_margin=self.graze_margin, grid=grid_s)
         result = RESULTS.successful
         t1, result = record(

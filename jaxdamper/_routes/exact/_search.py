@@ -4,13 +4,13 @@ trajectory (not differentiated; the replay, `_replay`, carries the derivatives).
 From the current state, a look-ahead block of `block` grid states $e^{A_r k\Delta_r} z$ is
 formed at once (one batched matvec with precomputed propagators; $\Delta_r$ is `1/n_grid` of
 the regime's shortest period; a lone trajectory's blocks in a contact regime hold
-`contact_block` states, enough to reach a typical contact's exit at once). Each interval is tested for a sign change of every guard $\ell$
-and, with the exact derivatives at both ends, for an interior minimum (a grazing candidate); a
-candidate is resolved by locating the extremum exactly (Newton on $\dot\ell$) and testing its
-sign, so a contact whose entry and exit fall inside one interval is not missed. Within an
-interval the guard is a degree-12 polynomial in time (the Taylor series of $e^{A s}$ from the
-grid state, tabulated once per trajectory), and brackets are refined by safeguarded Newton on
-it.
+`contact_block` states, enough to reach a typical contact's exit at once). Each interval is
+tested for a sign change of every guard $\ell$ and, with the exact derivatives at both ends,
+for an interior minimum (a grazing candidate); a candidate is resolved by locating the
+extremum exactly (Newton on $\dot\ell$) and testing its sign, so a contact whose entry and
+exit fall inside one interval is not missed. Within an interval the guard is a degree-12
+polynomial in time (the Taylor series of $e^{A s}$ from the grid state, tabulated once per
+trajectory), and brackets are refined by safeguarded Newton on it.
 
 The search is one flat loop: an iteration scans one block from the current grid state and,
 where the block holds a flagged interval, refines it (a `lax.cond`, so a lone trajectory
@@ -255,7 +255,8 @@ def _scan_block(consts: _SearchConsts, r, tc, zc, first, graze_margin, guards=2,
     flagged, the first flagged one (`_Interval`), and the block's end time and state. `first`:
     tc is a switch (or t = 0), so the first interval also tests leaving the regime at once.
     `guards`: 2, or 1 to test guard 0 alone (a contact regime, where guard 1 is never valid:
-    `_model.base.assemble`); the interval then reads guard 1 as not flagged."""
+    `_model.base.assemble`); the interval then reads guard 1 as not flagged. `P`: the block's
+    propagators (default `consts.P`; a lone trajectory's contact blocks pass `consts.P_contact`)."""
     model, t1 = consts.model, consts.t1
     dt = _take(consts.dts, r)
     P = consts.P if P is None else P
@@ -325,8 +326,8 @@ def _step(consts: _SearchConsts, c: _SearchState, *, batched: bool, events: int,
     if batched:
         found, iv, t_end, z_end = scan(c.t, c.z, c.first)
     else:
-        found, iv, t_end, z_end = jax.lax.cond(r == FREE, scan, functools.partial(scan, guards=1, P=consts.P_contact),
-                                               c.t, c.z, c.first)
+        contact = functools.partial(scan, guards=1, P=consts.P_contact)
+        found, iv, t_end, z_end = jax.lax.cond(r == FREE, scan, contact, c.t, c.z, c.first)
     found = found & go
 
     # the switch in the flagged interval, and the state at it: a branch on a lone trajectory
@@ -418,12 +419,14 @@ def _search_consts(model: LinearModel, scene, t1, *, n_grid: int, block: int, co
 
 def search(model: LinearModel, scene, t1, *, n_grid: int, block: int, events: int, graze_margin: float,
            contact_block: int | None = None, grid=None) -> Found:
-    """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`,
-    `block`, `events` (the buffer's bound) and `graze_margin` are `Exact`'s arguments. `grid`:
-    the grid propagators (3, block+1, n, n) and Taylor tables (3, 13, n, n) where the caller
-    has them (the replay's tables hold both when n_grid is theirs: `Exact.run`), else None."""
+    """The switching events of `model` in [0, t1] (see the module docstring): `n_grid`, `block`,
+    `contact_block` (None: `block`), `events` (the buffer's bound) and `graze_margin` are
+    `Exact`'s arguments. `grid`: the grid propagators (3, max(block, contact_block)+1, n, n)
+    and Taylor tables (3, 13, n, n) where the caller has them (the replay's tables hold both
+    when n_grid is theirs: `Exact.run`), else None."""
     E = _buffer_size(events)
-    consts = _search_consts(model, scene, t1, n_grid=n_grid, block=block, contact_block=contact_block, grid=grid)
+    consts = _search_consts(model, scene, t1, n_grid=n_grid, block=block, contact_block=contact_block,
+                            grid=grid)
 
     def make_step(consts: _SearchConsts, batched: bool = False):
         """The loop's body and condition over `consts` (which an outer vmap may batch: see
